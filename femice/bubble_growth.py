@@ -1,17 +1,37 @@
 """Tubes and eggs at the freezing front: how the physical gas model's bubbles grow and close.
 
-The gas that nucleates at the front (:mod:`femice.gas`, notes 4-6) becomes, when a particle
-freezes, a *tube* that follows the front (below ``bubbles.cylinder_speed``) or *eggs*
-(above it), unless its bubbles would be smaller than ``bubbles.cloud_radius`` (cloud).
-A tube continues from the particle that gave most of the gas, or joins an active tip
-within its catchment ``lambda / 2`` (at least ``s / 2``) sideways and up to ``3 s`` back
-along the growth direction, or starts anew; it is enclosed once the front has left its
-tip ``6 s`` behind, and then stops growing where it would enter a bubble enclosed before
-it (:class:`femice.capsules.Capsules`).  Eggs are placed inside their particle's own
-sphere and yield to enclosed tubes.  Gas that finds no room stays as micro-bubbles.
+The gas that nucleates at the front (:mod:`femice.gas`, notes 4-6) is collected, when a
+particle freezes, by a *bubble at the front*: a tube that follows the front (below
+``bubbles.cylinder_speed``) or an egg site (above it), unless its bubbles would be smaller
+than ``bubbles.cloud_radius`` (cloud).  Bubbles live at their own positions, not at
+particles, so their number and size are set by the physical spacing ``lambda`` and radius
+``r`` of :func:`femice.gas.tube_radius`, not by the particle spacing ``s``:
+
+* **Catchment.**  A deposit at ``x`` joins the active bubble of its kind whose tip is
+  nearest sideways (perpendicular to the growth direction ``d``), within
+  ``lambda / 2`` sideways (at least ``s / 2``: no finer than the particles resolve the
+  gas) and from ``max(lambda / 2, s)`` behind to ``l = max(lambda, 2 s)`` ahead of the tip
+  along ``d``; otherwise a new bubble nucleates at ``x``.
+* **Growth.**  The tip moves along ``d`` up to the deposit's position along ``d`` (keeping
+  its sideways position: a tube grows straight along the growth direction).  A tube is the
+  ellipsoid from its start to its tip holding its gas, with a radius of at most ``r``
+  (and below the catchment, ``0.9 lambda / 2``); gas beyond that stays in the host's ice as
+  micro-bubbles.  An egg site emits an egg of transverse radius ``r`` and elongation
+  ``bubbles.egg_elongation`` (volume ``V_egg = 4/3 pi q r^3``) at its tip whenever it has
+  gathered ``V_egg`` of gas; several eggs from one deposit are set on a small lattice in the
+  deposit's cell (a cube of side ``s``).
+* **Enclosure.**  A bubble is enclosed once the front has moved ``l`` beyond its tip with no
+  gas reaching it.  An enclosed tube stops growing where it would enter a bubble enclosed
+  before it, an egg shrinks about its centre until it leaves a 5 % gap to every bubble
+  enclosed before it (:class:`femice.capsules.Capsules`), and one that would be shorter than
+  a fifth of its size is micro-bubbles.  The gas an egg site holds when it closes becomes
+  one last, smaller egg (or cloud, if that egg is below the cloud radius).
+
+Every deposit is booked as bubble gas of the particle it came from (so no particle holds
+more gas than its volume), and moves to that particle's cloud where a bubble gives it up.
 
 :class:`BubbleGrowth` is the part of :class:`femice.gas.PhysicalGas` that does this; it
-uses the state arrays the model owns (``bubble_gas``, ``cloud_gas``, ``tube_of``, ...).
+uses the state arrays the model owns (``bubble_gas``, ``cloud_gas``, ``x``, ``s``, ...).
 """
 
 from __future__ import annotations
@@ -22,240 +42,366 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from .bubbles import frames_along
+from .capsules import Capsules, segment_distance
 
-__all__ = ["BubbleGrowth", "HOST_RADIUS", "MAX_EGGS"]
+__all__ = ["BubbleGrowth", "Fronts", "MIN_KEEP"]
 
-#: a tube's radius may always reach this many spacings (the seeding keeps particles at
-#: least (1 - 2 sqrt(3) jitter) s apart: 0.48 s at the default jitter 0.15)
-HOST_RADIUS = 0.24
-#: most eggs one particle deposit is drawn as (more would be below the cloud radius anyway)
-MAX_EGGS = 64
+#: an egg that must shrink below this share of its long semi-axis is micro-bubbles instead
+MIN_KEEP = 0.2
+#: most parts one deposit is split into (module notes): a spacing of s / 8
+MAX_PARTS = 64
+
+
+class Fronts:
+    """Active bubbles of one kind at the front: tip positions, catchments, enclosure times."""
+
+    def __init__(self):
+        self.start: list[np.ndarray] = []
+        self.tip: list[np.ndarray] = []
+        self.until: list[float] = []
+        self.gas: list[float] = []
+        self.rmax: list[float] = []
+        self.open: list[bool] = []
+        self.parts: list[list[list]] = []     # [host, gas] of each bubble, oldest first
+
+    def __len__(self):
+        return len(self.tip)
+
+    def new(self, x, until, rmax) -> int:
+        self.start.append(np.array(x, float))
+        self.tip.append(np.array(x, float))
+        self.until.append(until)
+        self.gas.append(0.0)
+        self.rmax.append(rmax)
+        self.open.append(True)
+        self.parts.append([])
+        return len(self.tip) - 1
+
+    def add(self, k, host, gas):
+        self.gas[k] += gas
+        self.parts[k].append([host, gas])
+
+    def take(self, k, amount):
+        """Remove ``amount`` of gas from bubble ``k``, oldest deposits first: [[host, gas], ...]."""
+        parts, out = self.parts[k], []
+        self.gas[k] -= amount
+        while amount > 0 and parts:
+            h, g = parts[0]
+            use = min(g, amount)
+            out.append([h, use])
+            amount -= use
+            if use >= g:
+                parts.pop(0)
+            else:
+                parts[0][1] = g - use
+        return out
+
+    def assign(self, x, d, t, *, join, back, ahead, until, rmax):
+        """Bubble of each deposit (rows in time order; module notes), tips moved in place.
+
+        Parameters
+        ----------
+        x, d : (m, 3) float
+            Positions [m] and growth directions of the deposits.
+        t : float
+            End of the step [s].
+        join, back, ahead, until, rmax : (m,) float
+            Catchment sideways, behind and ahead [m]; enclosure time [s] and radius cap [m]
+            of a bubble that the deposit starts or keeps open.
+
+        Returns
+        -------
+        (m,) int64 bubble index per deposit.
+        """
+        out = np.empty(len(x), dtype=np.int64)
+        active = np.flatnonzero(np.asarray(self.open, bool) & (np.asarray(self.until) > t - 1e-12))
+        near = [[] for _ in range(len(x))]
+        if len(active):   # the tips as they stand at the start of the step
+            tips = np.asarray(self.tip)[active]
+            near = cKDTree(tips).query_ball_point(x, np.hypot(join, np.maximum(back, ahead)))
+        fresh: list[int] = []
+        for k in range(len(x)):
+            cand = fresh + active[near[k]].tolist()
+            best = -1
+            if cand:
+                e = x[k] - np.asarray([self.tip[c] for c in cand])
+                along = e @ d[k]
+                side = np.sqrt(np.maximum(np.einsum("ij,ij->i", e, e) - along * along, 0.0))
+                ok = (along >= -back[k]) & (along <= ahead[k]) & (side < join[k])
+                if ok.any():
+                    j = int(np.flatnonzero(ok)[np.argmin(side[ok])])
+                    best = cand[j]
+                    if along[j] > 0:
+                        self.tip[best] = self.tip[best] + along[j] * d[k]
+                    self.until[best] = max(self.until[best], until[k])
+            if best < 0:
+                best = self.new(x[k], until[k], rmax[k])
+                fresh.append(best)
+            out[k] = best
+        return out
+
+    def due(self, t):
+        """Open bubbles the front has left behind by ``t``."""
+        op = np.asarray(self.open, bool)
+        return np.flatnonzero(op & (np.asarray(self.until) <= t)).tolist()
 
 
 class BubbleGrowth:
     """Tube and egg bookkeeping of :class:`femice.gas.PhysicalGas` (module notes)."""
 
-    def _grow_tubes(self, hosts, gas, r, ev, mask, t):
+    def _init_growth(self):
+        self._tubes = Fronts()
+        self._tube_host: list[int] = []          # the particle whose deposit started each tube
+        self._sites = Fronts()
+        self._site_r: list[float] = []           # egg radius of each site (last deposit's r)
+        self._site_dir: list[np.ndarray] = []
+        self._site_host: list[int] = []
+        self._eggs: list[tuple] = []              # (host, centre, axes, rotation, volume) per batch
+        self._final: dict[int, tuple] = {}        # closed tube -> (centre, axes, rotation, volume)
+        self._closed_tubes = Capsules()          # enclosed bubbles, which later ones must not enter
+        self._closed_eggs = Capsules()
+
+    def _reach(self, lam, v, t):
+        """Catchment of a deposit (module notes): sideways, behind, ahead [m]; enclosure [s]."""
+        s = self.s
+        # the front moves this far while gas diffuses lambda / 2 sideways to a bubble
+        ahead = np.maximum(np.maximum(v, 0.0) * lam ** 2 / (4 * self.D), 2 * s)
+        return dict(join=0.5 * lam, back=np.maximum(0.5 * lam, s),
+                    ahead=ahead, until=t + ahead / np.maximum(v, 1e-300))
+
+    def _split_cells(self, hosts, gas, r, lam, d, v):
+        """Deposits whose bubble spacing ``lambda`` is below the particle spacing: ``m =
+        (s / lambda)^2`` parts at a square lattice of pitch ``s / sqrt(m)`` across the
+        deposit's cell (perpendicular to ``d``), so that bubbles stand ``lambda`` apart
+        whatever the particle spacing."""
+        m = np.clip(np.rint((self.s / np.maximum(lam, 1e-300)) ** 2), 1, MAX_PARTS).astype(np.int64)
+        side = np.ceil(np.sqrt(m)).astype(np.int64)
+        rows = np.repeat(np.arange(len(hosts)), m)
+        k = np.arange(len(rows)) - np.repeat(np.cumsum(m) - m, m)
+        sd = side[rows]
+        u = ((k % sd) + 0.5) / sd - 0.5
+        w = ((k // sd) + 0.5) / np.ceil(m[rows] / sd) - 0.5
+        R = frames_along(d)
+        off = self.s * (u[:, None] * R[rows, :, 0] + w[:, None] * R[rows, :, 2])
+        pos = self.x[hosts][rows] + np.where((m > 1)[rows, None], off, 0.0)
+        return rows, pos, gas[rows] / m[rows], r[rows], np.maximum(lam, self.s / np.sqrt(m))[rows]
+
+    # -- tubes --------------------------------------------------------------------------
+    def _grow_tubes(self, hosts, gas, r, lam, ev, mask, t):
         order = np.argsort(ev.time[mask], kind="stable")
-        hosts, r = hosts[order], r[order]
-        d = ev.direction[mask][order]
-        v = ev.speed[mask][order]
-        phi_dep = gas[order] / self.Vp
-        lam = r * np.sqrt(np.pi / np.maximum(phi_dep, 1e-300))
-        join = np.maximum(0.5 * lam, 0.5 * self.s)
-        active = np.flatnonzero(np.asarray(self._tube_until) > t - 1e-12)
-        near = [[] for _ in hosts]
-        if len(active):   # the tips as they stand at the start of the step
-            tips = np.asarray(self._tube_tip)[active]
-            near = cKDTree(self.x[tips]).query_ball_point(self.x[hosts],
-                                                          np.hypot(join, 3 * self.s))
-        fresh: list[int] = []
-        gas = gas[order]
-        for h, g, jr, dh, vh, rh, nk in zip(hosts.tolist(), gas.tolist(), join.tolist(), d, v,
-                                            r.tolist(), near):
-            until = t + 6.0 * self.s / max(vh, 1e-300)
-            p = self.parent[h]
-            tid = self.tube_of[p] if p >= 0 else -1
-            if tid >= 0 and self._tube_tip[tid] == p and self._tube_until[tid] > t - 1e-12:
-                self._advance(tid, h, until)
-                self._feed(tid, h, g, rh)
-                continue
-            # a tip behind this particle (up to 3 s back along the growth direction) and
-            # within the catchment sideways
-            cand = fresh + active[nk].tolist()
-            best = -1
-            if cand:
-                e = self.x[h] - self.x[[self._tube_tip[k] for k in cand]]
-                along = e @ dh
-                side = np.sqrt(np.maximum(np.einsum("ij,ij->i", e, e) - along * along, 0.0))
-                ok = (along >= -0.5 * self.s) & (along <= 3 * self.s) & (side < jr)
-                if ok.any():
-                    best = cand[int(np.flatnonzero(ok)[np.argmin(side[ok])])]
-            if best >= 0:
-                self.tube_of[h] = best
-                tip = self._tube_tip[best]
-                if float(np.dot(self.x[h] - self.x[tip], dh)) > 0.5 * self.s:
-                    self._advance(best, h, until)
-                else:
-                    self._tube_until[best] = max(self._tube_until[best], until)
-                self._feed(best, h, g, rh)
-                continue
-            tid = len(self._tube_tip)
-            self._tube_tip.append(h)
-            self._tube_path.append([h])
-            self._tube_until.append(until)
-            self._tube_gas.append(0.0)
-            # no other tube starts within jr sideways, so it may grow to its physical radius
-            self._tube_rmax.append(max(HOST_RADIUS * self.s, min(rh, 0.9 * jr)))
-            self.tube_of[h] = tid
-            fresh.append(tid)
-            self._feed(tid, h, g, rh)
+        hosts, gas, r, lam = hosts[order], gas[order], r[order], lam[order]
+        d, v = ev.direction[mask][order], ev.speed[mask][order]
+        rows, pos, g, rr, ll = self._split_cells(hosts, gas, r, lam, d, v)
+        reach = self._reach(ll, v[rows], t)
+        rmax = np.minimum(rr, 0.9 * reach["join"])
+        tid = self._tubes.assign(pos, d[rows], t, rmax=rmax, **reach)
+        for h, k, gk, rh in zip(hosts[rows].tolist(), tid.tolist(), g.tolist(), rr.tolist()):
+            if k == len(self._tube_host):       # the deposit that started tube k
+                self._tube_host.append(h)
+            self._feed(k, h, gk, rh)
 
     def _feed(self, tid, h, g, r):
-        """Give gas ``g`` of host ``h`` to tube ``tid``, up to what the tube can hold.
+        """Give gas ``g`` of host ``h`` to tube ``tid`` (what the tube cannot hold leaves it
+        when it is enclosed, :meth:`_close`: the supply fluctuates from deposit to deposit)."""
+        self._tubes.add(tid, h, g)
+        self.bubble_gas[h] += g
 
-        A tube is the ellipsoid around its path with a transverse radius of at most its
-        physical radius ``r`` (capped below the catchment ``0.9 jr`` in which no other tube
-        starts, and at least ``0.24 s``); gas beyond that stops growing the tube and stays
-        in the host's ice as micro-bubbles.
-        """
-        path = self._tube_path[tid]
-        L = float(np.linalg.norm(self.x[path[-1]] - self.x[path[0]]))
-        a = self._tube_rmax[tid]
-        cap = 4.0 / 3.0 * np.pi * a * a * (0.5 * L + a)
-        take = min(g, max(cap - self._tube_gas[tid], 0.0))
-        self._tube_gas[tid] += take
-        self.bubble_gas[h] += take
-        if g - take > 0:
-            self._add_cloud(np.array([h]), np.array([g - take]), np.array([min(r, self.a_cloud)]))
-
-    def _advance(self, tid, h, until):
-        self.tube_of[h] = tid
-        self._tube_tip[tid] = h
-        self._tube_path[tid].append(h)
-        self._tube_until[tid] = until
-
-    def _make_eggs(self, hosts, gas, r, direction):
-        """Eggs of transverse radius ``r`` (:mod:`femice.gas` notes, 6.), as many as the gas makes and the
-        host's own sphere holds (half the distance to its nearest particle, so eggs of
-        different particles cannot meet); the rest of the gas stays as micro-bubbles."""
-        q = self.q_egg
-        rho = self._host_radius[hosts]
-        centres, axes, rots, vols, own = [], [], [], [], []
-        cloud_back = np.zeros(len(hosts))
-        R = frames_along(direction)
-        for k, (h, g, rk, rh) in enumerate(zip(hosts.tolist(), gas.tolist(), r.tolist(),
-                                               rho.tolist())):
-            side = 2 * rh / math.sqrt(3)          # cube inscribed in the host's sphere
-            per_axis = int(side / (2 * q * rk / 0.9))   # eggs of length 2 q r, 10 % apart
-            if per_axis < 1:     # one egg, as large as fits
-                per_axis, a = 1, min(0.45 * side / q, rk)
-            else:
-                a = rk
-            ve = 4.0 / 3.0 * np.pi * q * a ** 3
-            m = int(min(max(1, math.floor(g / ve)), per_axis ** 3, MAX_EGGS))
-            if g < ve:           # less gas than one egg: one smaller egg
-                ve = g
-                a = (3 * ve / (4 * np.pi * q)) ** (1.0 / 3.0)
-            if a < self.a_cloud:   # too small to be seen one by one: cloud
-                cloud_back[k] = g
-                continue
-            cloud_back[k] = g - m * ve
-            per_axis = int(math.ceil(m ** (1.0 / 3.0) - 1e-9))
-            pitch = side / per_axis
-            g1 = (np.arange(per_axis) - 0.5 * (per_axis - 1)) * pitch
-            lat = np.stack(np.meshgrid(g1, g1, g1, indexing="ij"), axis=-1).reshape(-1, 3)
-            rng = np.random.default_rng(h)
-            pick = lat[rng.permutation(len(lat))[:m]]
-            centres.append(self.x[h] + pick @ R[k].T)
-            axes.append(np.tile([a, q * a, a], (m, 1)))
-            rots.append(np.repeat(R[k][None], m, axis=0))
-            vols.append(np.full(m, ve))
-            own.append(np.full(m, h))
-        if not own:
-            self._add_cloud(hosts, cloud_back, np.minimum(r, self.a_cloud))
-            return
-        own, centres, axes = np.concatenate(own), np.concatenate(centres), np.concatenate(axes)
-        rots, vols = np.concatenate(rots), np.concatenate(vols)
-        # an egg that would enter a closed tube stops growing (or stays micro-bubbles)
-        f = self._closed_tubes.room(centres, rots[:, :, 1], axes[:, 1], axes[:, 0]) / axes[:, 1]
-        f = np.minimum(f, 1.0)
-        keep = f >= 0.2
-        axes = axes * f[:, None]
-        vols_kept = np.where(keep, vols * f ** 3, 0.0)
-        lost = np.bincount(np.searchsorted(hosts, own), weights=vols - vols_kept,
-                           minlength=len(hosts))
-        cloud_back += lost
-        np.add.at(self.bubble_gas, own, vols_kept)
-        self._add_cloud(hosts, cloud_back, np.minimum(r, self.a_cloud))
-        own, centres, axes, rots, vols = (a[keep] for a in (own, centres, axes, rots, vols_kept))
-        if len(own):
-            self._eggs.append((own, centres, axes, rots, vols))
-            self._closed_eggs.add(centres, rots[:, :, 1], axes[:, 1], axes[:, 0])
-        self._n_eggs += int(keep.sum())
-
-    # -- what it looks like -------------------------------------------------------------
     def _geometry(self, tids):
-        """Current ellipsoid of tubes ``tids``: (first host, centre, axes, rotation, volume)."""
+        """Current ellipsoid of tubes ``tids``: (first host, centre, axes, rotation, volume).
+
+        A tube is a cylinder of radius up to ``rmax`` along its path, ``L + s`` long (each
+        deposit stands for a cell ``s`` deep); it is drawn as the ellipsoid of the same
+        length and volume (radius ``sqrt(3 V / (4 pi b))``, ``b = (L + s) / 2``; a sphere of
+        the same volume where that would be wider than long).  ``volume`` is the gas it holds,
+        at most the cylinder's volume.
+        """
         tids = np.asarray(tids, dtype=np.int64)
-        nt = len(self._tube_tip)
-        has = self.tube_of >= 0
-        gas = np.bincount(self.tube_of[has], weights=self.bubble_gas[has], minlength=nt)[tids]
-        first = np.array([self._tube_path[k][0] for k in tids], dtype=np.int64)
-        last = np.array([self._tube_path[k][-1] for k in tids], dtype=np.int64)
-        a0, a1 = self.x[first], self.x[last]
+        T = self._tubes
+        a0 = np.asarray(T.start)[tids].reshape(-1, 3)
+        a1 = np.asarray(T.tip)[tids].reshape(-1, 3)
         e = a1 - a0
         L = np.linalg.norm(e, axis=1)
         direction = np.tile([0.0, 0.0, 1.0], (len(tids), 1))
         ok = L > 0
         direction[ok] = e[ok] / L[ok, None]
-        # 4/3 pi a^2 (L/2 + a) = V, solved for a by Newton from the sphere (monotone)
-        a = np.cbrt(3 * gas / (4 * np.pi))
-        for _ in range(30):
-            f = 4 / 3 * np.pi * a ** 2 * (0.5 * L + a) - gas
-            df = 4 / 3 * np.pi * (a * L + 3 * a ** 2)
-            a = np.maximum(a - f / np.maximum(df, 1e-300), 0.5 * a)
-        a = np.minimum(a, np.asarray(self._tube_rmax)[tids])
-        b = np.divide(3 * gas, 4 * np.pi * a ** 2, out=np.zeros_like(a), where=a > 0)
+        b = 0.5 * (L + self.s)
+        gas = np.minimum(np.asarray(T.gas)[tids], np.pi * np.asarray(T.rmax)[tids] ** 2 * 2 * b)
+        a = np.sqrt(3 * gas / (4 * np.pi * b))
+        round_ = a > b
+        a[round_] = b[round_] = np.cbrt(3 * gas[round_] / (4 * np.pi))
+        first = np.asarray(self._tube_host, dtype=np.int64)[tids]
         return first, 0.5 * (a0 + a1), np.stack([a, b, a], axis=1), frames_along(direction), gas
 
     def _close(self, tids):
         """Enclose tubes: each yields to the bubbles closed before it, then never changes."""
         if not tids:
             return
-        tids = np.asarray(tids, dtype=np.int64)
         _, cs, axs, Rs, Vs = self._geometry(tids)
-        member = np.flatnonzero(np.isin(self.tube_of, tids))
-        order = np.argsort(self.tube_of[member], kind="stable")
-        member = member[order]
-        bounds = np.searchsorted(self.tube_of[member], tids, side="left")
-        ends = np.searchsorted(self.tube_of[member], tids, side="right")
-        for k, tid in enumerate(tids.tolist()):
+        T = self._tubes
+        for k, tid in enumerate(tids):
+            T.open[tid] = False
             c, ax, R, V = cs[k], axs[k].copy(), Rs[k], float(Vs[k])
             a, b = ax[0], ax[1]
-            hosts = member[bounds[k]:ends[k]]
+            hosts, g = _split(T.parts[tid])
+            # a tube holds at most its cylinder of radius rmax (_geometry): the rest of
+            # its gas is micro-bubbles in its ice
+            total = float(g.sum())
+            keep = V / total if total > 0 else 0.0
             room = min(float(reg.room(c[None], R[None, :, 1], np.array([b]), np.array([a]),
                                       radius_only=True)[0])
                        for reg in (self._closed_tubes, self._closed_eggs))
-            if room < self.a_cloud:   # no room for a visible tube: its gas is micro-bubbles
-                self._add_cloud(hosts, self.bubble_gas[hosts], np.full(len(hosts), self.a_cloud))
-                self.bubble_gas[hosts] = 0.0
-                self.kind[hosts] = 0
-                self._final[tid] = None
-                continue
-            if room < a:      # it stops growing where it meets them: the rest stays as cloud
+            if room < self.a_cloud or V <= 0:   # no room for a visible tube: micro-bubbles
+                keep = 0.0
+            elif room < a:    # it stops growing where it meets them: the rest stays as cloud
                 a_new = room
                 b_new = (b - a) + a_new
-                V_new = 4.0 / 3.0 * np.pi * a_new ** 2 * b_new
-                g = self.bubble_gas[hosts]
-                keep = V_new / V if V > 0 else 0.0
-                self._add_cloud(hosts, g * (1 - keep), np.full(len(hosts), self.a_cloud))
-                self.bubble_gas[hosts] = g * keep
+                keep *= a_new ** 2 * b_new / (a * a * b)
                 ax = np.array([a_new, b_new, a_new])
-                V = float(g.sum() * keep)
+            self._to_cloud(hosts, g * (1.0 - keep))
+            T.parts[tid] = []
+            if keep <= 0:
+                self._final[tid] = None
+                continue
+            V = total * keep
+            T.gas[tid] = V
             self._final[tid] = (c, ax, R, V)
             self._closed_tubes.add(c[None], R[None, :, 1], ax[None, 1], ax[None, 0])
 
+    def _to_cloud(self, hosts, gas):
+        """Bubble gas of ``hosts`` that no bubble holds: micro-bubbles in the same ice."""
+        hosts = np.atleast_1d(np.asarray(hosts, dtype=np.int64))
+        gas = np.atleast_1d(np.asarray(gas, dtype=float))
+        ok = gas > 0
+        hosts, gas = hosts[ok], gas[ok]
+        if len(hosts) == 0:
+            return
+        np.subtract.at(self.bubble_gas, hosts, gas)
+        np.maximum(self.bubble_gas, 0.0, out=self.bubble_gas)
+        self._add_cloud(hosts, gas, np.minimum(self.radius[hosts], self.a_cloud))
+
+    # -- eggs ---------------------------------------------------------------------------
+    def _make_eggs(self, hosts, gas, r, lam, ev, mask, t):
+        order = np.argsort(ev.time[mask], kind="stable")
+        hosts, gas, r, lam = hosts[order], gas[order], r[order], lam[order]
+        d, v = ev.direction[mask][order], ev.speed[mask][order]
+        reach = self._reach(lam, v, t)
+        sid = self._sites.assign(self.x[hosts], d, t, rmax=r, **reach)
+        batch = []     # (site, host, centre (3,), radius, direction, parts [[host, gas]...])
+        q = self.q_egg
+        for h, k, g, rh, dh in zip(hosts.tolist(), sid.tolist(), gas.tolist(), r.tolist(), d):
+            while len(self._site_r) < len(self._sites):
+                self._site_r.append(0.0)
+                self._site_dir.append(np.zeros(3))
+                self._site_host.append(-1)
+            self.bubble_gas[h] += g
+            self._sites.add(k, h, g)
+            self._site_r[k], self._site_dir[k], self._site_host[k] = rh, dh, h
+            ve = 4.0 / 3.0 * np.pi * q * rh ** 3
+            m = int(self._sites.gas[k] // ve) if ve > 0 else 0
+            if m < 1:
+                continue
+            m_fit = min(m, 512)
+            centres = self._lattice(self._sites.tip[k], dh, m_fit, h)
+            for c in centres:
+                batch.append((k, h, c, rh, dh, self._sites.take(k, ve)))
+            if m > m_fit:   # more eggs than one cell holds: their gas is micro-bubbles
+                rest = self._sites.take(k, (m - m_fit) * ve)
+                self._to_cloud(*_split(rest))
+        self._emit(batch)
+
+    def _lattice(self, tip, d, m, h):
+        """Centres of ``m`` eggs: the tip itself, or a lattice in the cube of side s around it."""
+        if m == 1:
+            return [np.asarray(tip, float)]
+        per = int(math.ceil(m ** (1.0 / 3.0) - 1e-9))
+        g1 = (np.arange(per) - 0.5 * (per - 1)) * (self.s / per)
+        lat = np.stack(np.meshgrid(g1, g1, g1, indexing="ij"), axis=-1).reshape(-1, 3)
+        pick = lat[np.random.default_rng(h).permutation(len(lat))[:m]]
+        R = frames_along(np.asarray(d, float)[None])[0]
+        return list(np.asarray(tip, float) + pick @ R.T)
+
+    def _emit(self, batch):
+        """Enclose the eggs of ``batch``, each yielding to every bubble enclosed before it."""
+        if not batch:
+            return
+        q = self.q_egg
+        centres = np.array([b[2] for b in batch])
+        a = np.array([b[3] for b in batch])
+        vol = np.array([sum(p[1] for p in b[5]) for b in batch])
+        # an egg smaller than its radius r (the last gas of a site): same shape, less volume
+        a = np.minimum(a, np.cbrt(3 * vol / (4 * np.pi * q)))
+        R = frames_along(np.array([b[4] for b in batch]))
+        axis = R[:, :, 1]
+        f = np.minimum(1.0, np.minimum(
+            self._closed_tubes.room(centres, axis, q * a, a),
+            self._closed_eggs.room(centres, axis, q * a, a)) / (q * a))
+        # and to the eggs of the same batch before it
+        reach = 2.2 * q * float(a.max())
+        tree = cKDTree(centres)
+        for k in range(1, len(batch)):
+            if f[k] < MIN_KEEP:
+                continue
+            near = [j for j in tree.query_ball_point(centres[k], reach) if j < k and f[j] >= MIN_KEEP]
+            if not near:
+                continue
+            near = np.array(near)
+            bj, aj = q * a[near] * f[near], a[near] * f[near]
+            half = np.maximum(bj - aj, 0.0)[:, None] * axis[near]
+            dist = segment_distance(np.repeat(centres[k][None], len(near), 0), np.zeros((len(near), 3)),
+                                    centres[near] - half, 2 * half)
+            f[k] = min(f[k], float(np.min(0.95 * (dist - aj))) / (q * a[k]))
+        keep = f >= MIN_KEEP
+        f = np.where(keep, f, 0.0)
+        for b, fk in zip(batch, f):
+            lost = 1.0 - fk ** 3
+            if lost > 0:
+                self._to_cloud(*_split([[h, g * lost] for h, g in b[5]]))
+        if not keep.any():
+            return
+        kk = np.flatnonzero(keep)
+        fa = (a * f)[kk]
+        host = np.array([batch[k][1] for k in kk], dtype=np.int64)
+        self._eggs.append((host, centres[kk], np.stack([fa, q * fa, fa], axis=1), R[kk],
+                           vol[kk] * f[kk] ** 3))
+        self._closed_eggs.add(centres[kk], axis[kk], q * fa, fa)
+
+    def _close_sites(self, sids):
+        """Enclose egg sites: the gas a site still holds becomes one last egg (or cloud)."""
+        batch = []
+        for k in sids:
+            self._sites.open[k] = False
+            if self._sites.gas[k] <= 0 or not self._sites.parts[k]:
+                continue
+            parts = self._sites.take(k, self._sites.gas[k])
+            g = sum(p[1] for p in parts)
+            a = (3 * g / (4 * np.pi * self.q_egg)) ** (1.0 / 3.0)
+            if a < self.a_cloud:
+                self._to_cloud(*_split(parts))
+                continue
+            batch.append((k, self._site_host[k], self._sites.tip[k], self._site_r[k],
+                          self._site_dir[k], parts))
+        self._emit(batch)
+
+    # -- the calls the model makes --------------------------------------------------------
     def close_inactive(self, t: float) -> None:
-        """Enclose the tubes whose tip the front has left behind (called after each step)."""
-        until = np.asarray(self._tube_until)
-        open_ = np.ones(len(until), dtype=bool)
-        if self._final:
-            open_[list(self._final)] = False
-        self._close(np.flatnonzero(open_ & (until <= t)).tolist())
+        """Enclose the bubbles whose tip the front has left behind (called after each step)."""
+        self._close(self._tubes.due(t))
+        if len(self._sites):
+            self._close_sites(self._sites.due(t))
 
     def finish(self) -> None:
-        """End of the run: every tube is enclosed."""
-        self._close([k for k in range(len(self._tube_tip)) if k not in self._final])
+        """End of the run: every bubble is enclosed."""
+        self._close(np.flatnonzero(self._tubes.open).tolist())
+        self._close_sites(np.flatnonzero(self._sites.open).tolist())
 
     def tubes(self):
         """Every tube as an ellipsoid: (host, centre, axes, rotation, volume, ident, final)."""
-        nt = len(self._tube_tip)
+        nt = len(self._tubes)
         if nt == 0:
             z = np.zeros((0, 3))
             return (np.zeros(0, int), z, z, np.zeros((0, 3, 3)), np.zeros(0), np.zeros(0, int),
                     np.zeros(0, bool))
-        first = np.array([path[0] for path in self._tube_path], dtype=np.int64)
+        first = np.asarray(self._tube_host, dtype=np.int64)
         c, ax = np.zeros((nt, 3)), np.zeros((nt, 3))
         R, V = np.zeros((nt, 3, 3)), np.zeros(nt)
         final = np.zeros(nt, dtype=bool)
@@ -266,9 +412,18 @@ class BubbleGrowth:
                 continue
             c[k], ax[k], R[k], V[k] = f
             final[k] = True
+        gone |= np.asarray(self._tubes.gas) <= 0
         grow = np.flatnonzero(~final & ~gone)   # only the tubes still growing are computed
         if len(grow):
             _, c[grow], ax[grow], R[grow], V[grow] = self._geometry(grow)
         keep = ~gone
         return (first[keep], c[keep], ax[keep], R[keep], V[keep], np.arange(nt)[keep],
                 final[keep])
+
+
+def _split(parts):
+    """[[host, gas], ...] -> (hosts, gas) arrays."""
+    if not parts:
+        return np.zeros(0, np.int64), np.zeros(0)
+    h, g = zip(*parts)
+    return np.asarray(h, dtype=np.int64), np.asarray(g, dtype=float)

@@ -63,27 +63,30 @@ State per particle
    * *cloud* if ``r < bubbles.cloud_radius`` (7.3e-5 m: a diameter that subtends one
      arcminute, the resolution of normal vision, at 50 cm): micro-bubbles seen as milk,
      stored per particle as gas and micro-bubble radius ``r``;
-   * a *tube* (cylinder, "ice worm") if the front is slower than ``bubbles.cylinder_speed``
+   * *tubes* (cylinders, "ice worms") if the front is slower than ``bubbles.cylinder_speed``
      (5 um/s: "bubbles grow as cylinders below 5 um/s, becoming egg shaped [...] at
-     higher ice growth velocities", Bari & Hallett 1974): the tube follows the front;
-     a freezing particle continues the tube of the particle that gave it most of its
-     gas, or joins an active tube tip within ``lambda / 2`` (but at least ``s / 2``)
-     sideways and up to ``3 s`` back, or starts a new tube (:mod:`femice.bubble_growth`);
-   * *eggs* otherwise: ``N = V / V_egg`` ellipsoids of transverse radius ``r`` and
-     elongation ``bubbles.egg_elongation`` (1.4, femice's reading of "egg shaped"),
-     long axis along the growth direction, placed on a small lattice inside the
-     particle's own sphere (radius half the distance to its nearest particle, so eggs
-     of different particles cannot overlap), as many as fit there; the gas of the
-     eggs that find no room stays as cloud.
+     higher ice growth velocities", Bari & Hallett 1974), *eggs* otherwise, collected by
+     bubbles at the front that live at their own positions (:mod:`femice.bubble_growth`):
+     a deposit joins the bubble whose tip lies within ``lambda / 2`` sideways, where
+     ``lambda = r sqrt(pi / phi)`` is the spacing at which tubes of radius ``r`` hold the
+     deposit's gas fraction ``phi`` (5.); a deposit whose ``lambda`` is below the particle
+     spacing is split over ``(s / lambda)^2`` points across its cell, so bubbles stand
+     ``lambda`` apart whatever the particle spacing.  A tube is a cylinder of radius at
+     most ``r`` along the path of its tip, drawn as the ellipsoid of its length and volume;
+     an egg site emits an egg of radius ``r`` and elongation ``bubbles.egg_elongation``
+     (1.4, femice's reading of "egg shaped") each time it has gathered the egg's volume,
+     so the number of eggs is the egg gas over ``V_egg``, not the number of particles.
 
 7. **Limits.**  No particle holds more gas than its own volume: a deposit above
-   ``V_p`` spills to the cloud of its ice neighbours.  Bubbles do not overlap: a tube is
-   enclosed when the front has left its tip behind (6 spacings' travel), and then, like
-   an egg when it forms, it stops growing where it would enter a bubble enclosed before
-   it (capsule test, 5 % gap; :mod:`femice.capsules`); the gas that no longer fits stays in the ice as
-   micro-bubbles, and a tube left thinner than the cloud radius is cloud.  Bubbles are
-   final: frames show enclosed bubbles only, which never change, so the bubble count
-   over frames never decreases.
+   ``V_p`` spills to the cloud of its ice neighbours, and every deposit is booked as
+   bubble gas of its own particle (a bubble's gas is the sum of its deposits).  Bubbles do
+   not overlap: a bubble is enclosed when the front has moved ``max(v lambda^2 / (4 D), 2 s)``
+   beyond its tip with no gas reaching it (the time gas needs to diffuse ``lambda / 2``
+   sideways, times ``v``), and then, like an egg when it forms, it stops growing where it
+   would enter a bubble enclosed before it (capsule test, 5 % gap; :mod:`femice.capsules`);
+   the gas that no longer fits, and the gas of a tube beyond its cylinder, stays in the
+   ice as micro-bubbles.  Bubbles are final: frames show enclosed bubbles only, which
+   never change, so the bubble count over frames never decreases.
 
 Gas volumes are at STP, which at the 0 C and 1 atm of the interface is their real
 volume (the Laplace pressure ``2 sigma / r`` of a 0.1 mm bubble, 1.5 kPa, is neglected).
@@ -100,7 +103,6 @@ from scipy.spatial import cKDTree
 
 from .bubble_growth import BubbleGrowth
 from .bubbles import BUBBLE, CLEAR, CLOUDY, WATER_STATE, Bubbles
-from .capsules import Capsules
 from .scene import air_solubility
 
 __all__ = ["neighbour_graph", "PhysicalGas", "GasState", "tube_radius", "TUBE", "EGG"]
@@ -208,34 +210,18 @@ class PhysicalGas(BubbleGrowth):
         self.c = np.full(n, float(air_content))
         self.pending = np.zeros(n)        # gas in bubbles at the interface of a water particle
         self.v_in = np.zeros(n)           # speed of the front that last delivered gas to it
-        self.parent = np.full(n, -1, dtype=np.int64)
         self.bubble_gas = np.zeros(n)
         self.cloud_gas = np.zeros(n)
         self.cloud_radius = np.zeros(n)
         self.radius = np.zeros(n)         # physical r(v) at the particle's freeze
-        self.kind = np.zeros(n, dtype=np.int8)
-        self.tube_of = np.full(n, -1, dtype=np.int64)
-        self._tube_path: list[list[int]] = []
-        self._tube_tip: list[int] = []
-        self._tube_until: list[float] = []   # the tube is active while t < this
-        self._tube_gas: list[float] = []
-        self._tube_rmax: list[float] = []     # radius it may reach (below its catchment)
-        self._eggs: list[tuple] = []          # (host, centre, axes, rotation, volume) per step
-        self._n_eggs = 0
-        self._final: dict[int, tuple] = {}    # closed tube -> (centre, axes, rotation, volume)
-        self._closed_tubes = Capsules()      # closed bubbles, which later ones must not enter
-        self._closed_eggs = Capsules()
+        self._init_growth()
         # diffusion coefficients A_jk (module notes, 3.)
         rows = np.repeat(np.arange(n, dtype=np.int64), np.diff(self.indptr))
         S_row = np.bincount(rows, weights=self.w * dist ** 2, minlength=n)
         A = 6.0 * self.D * self.w / np.maximum(0.5 * (S_row[rows] + S_row[self.indices]), 1e-300)
         self._A = sp.csr_matrix((A, self.indices, self.indptr), shape=(n, n))
         self._t_diffuse = 0.05 * self.s ** 2 / self.D
-        # eggs of a particle stay within half the distance to its nearest particle
-        nearest = np.full(n, np.inf)
-        np.minimum.at(nearest, rows, dist)
         del rows
-        self._host_radius = 0.5 * np.where(np.isfinite(nearest), nearest, self.s)
         self._t_acc = 0.0
 
     # -- helpers ----------------------------------------------------------------------
@@ -324,9 +310,6 @@ class PhysicalGas(BubbleGrowth):
             got = den[touched] > 0
             tg = touched[got]
             self.v_in[tg] = num[tg] / den[tg]
-            order = np.lexsort((share, nb))
-            last = np.r_[nb[order][1:] != nb[order][:-1], True]
-            self.parent[nb[order][last]] = i[o[order][last]]
             self._relieve(tg, water)
         self._deposit(i, dep, lattice, events, t, is_ice)
         self.close_inactive(t)
@@ -345,6 +328,8 @@ class PhysicalGas(BubbleGrowth):
         r = tube_radius(ev.speed, diffusivity=self.D, supersaturation=self.S,
                         saturation=self.c_sat)
         self.radius[i] = r
+        # the bubble spacing lambda: tubes of radius r that collect the deposit (notes, 5.)
+        lam = r * np.sqrt(np.pi / np.maximum(dep / self.Vp, 1e-300))
         # gas fraction <= 1: spill what does not fit to the cloud of the ice neighbours
         room = np.maximum(self.Vp * (1.0 - lattice), 0.0)
         excess = np.maximum(dep - room, 0.0)
@@ -355,11 +340,9 @@ class PhysicalGas(BubbleGrowth):
         egg = has & ~cloud & ~tube
         self._add_cloud(i[cloud], dep[cloud], r[cloud])
         if tube.any():
-            self.kind[i[tube]] = TUBE
-            self._grow_tubes(i[tube], dep[tube], r[tube], ev, tube, t)
+            self._grow_tubes(i[tube], dep[tube], r[tube], lam[tube], ev, tube, t)
         if egg.any():
-            self.kind[i[egg]] = EGG
-            self._make_eggs(i[egg], dep[egg], r[egg], ev.direction[egg])
+            self._make_eggs(i[egg], dep[egg], r[egg], lam[egg], ev, egg, t)
         big = excess > 0
         if big.any():
             self._spill(i[big], excess[big], np.minimum(r, self.a_cloud)[big], is_ice)

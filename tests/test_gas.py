@@ -111,6 +111,16 @@ def test_bubble_regime_follows_the_front_speed(sweep):
     assert mid["median_radius_m"] < slow["median_radius_m"]
 
 
+def test_eggs_do_not_depend_on_the_particle_spacing():
+    """Eggs live at their own positions and hold V_egg each: halving the particle spacing
+    (8x the particles) leaves their number per volume, size and air share as they were."""
+    coarse, fine = (column(1e-5, spacing=s, width=w, height=0.02) for s, w in ((1e-3, 6), (0.5e-3, 12)))
+    assert coarse["eggs"] > 100
+    assert fine["bubbles_per_mm3"] == pytest.approx(coarse["bubbles_per_mm3"], rel=0.15)
+    assert fine["median_radius_m"] == pytest.approx(coarse["median_radius_m"], rel=0.1)
+    assert fine["air_bubbles"] == pytest.approx(coarse["air_bubbles"], rel=0.15)
+
+
 def test_a_colder_freezer_makes_more_smaller_bubbles_and_more_cloud():
     """Freezer sweep at small size (validation/freezer_sweep.py runs the sphere mould)."""
     from validation.gas_scenes import measure
@@ -121,7 +131,8 @@ def test_a_colder_freezer_makes_more_smaller_bubbles_and_more_cloud():
     assert cold["opaque_fraction"] > warm["opaque_fraction"]
     assert cold["milky_fraction"] > warm["milky_fraction"]
     assert cold["bubbles_per_cm3"] > warm["bubbles_per_cm3"]
-    assert cold["median_radius_mm"] < warm["median_radius_mm"]
+    assert cold["gas_weighted_radius_mm"] < warm["gas_weighted_radius_mm"]
+    assert cold["gas_weighted_elongation"] < warm["gas_weighted_elongation"]
     for m in (warm, cold):
         assert m["air_error"] <= 1e-9 and m["max_gas_fraction"] <= 1 + 1e-9
         assert m["max_field_density"] <= 1 + 1e-9 and m["field_outside_max"] == 0

@@ -11,7 +11,9 @@
   mean distance of all particles (``opaque_r_over_mean``, < 1 means a central core), and
   its height range for directional scenes;
 * bubbles: tubes, eggs, number per cm^3 of ice, median elongation (long over short
-  semi-axis), the gas-weighted median elongation, median radius, and how radial they
+  semi-axis) and radius, counted by bubble and weighted by gas (the count is dominated
+  by the many small eggs of the last-frozen core; the gas-weighted median is the
+  elongation and radius of the bubbles that hold the bubble air), and how radial they
   point (mean ``|cos|`` between a bubble's long axis and the direction from the water's
   centroid, bubbles beyond 0.2 of the mean distance; 1 = radial);
 * the air split (bubbles / cloud / clear ice / still dissolved) and the physical limits
@@ -69,6 +71,8 @@ def measure(scene, *, keep_result: bool = False) -> dict:
         "median_elongation": float(np.median(q)) if b.n else 0.0,
         "gas_weighted_elongation": _weighted_median(q, b.volume) if b.n else 0.0,
         "median_radius_mm": float(np.median(b.axes.min(axis=1)) * 1e3) if b.n else 0.0,
+        "gas_weighted_radius_mm": _weighted_median(b.axes.min(axis=1), b.volume) * 1e3
+        if b.n else 0.0,
         "air_bubbles": s["air_in_bubbles"] / s["air_initial"],
         "air_cloud": s["air_in_field"] / s["air_initial"],
         "air_clear": s["air_in_clear_ice"] / s["air_initial"],
