@@ -5,27 +5,33 @@ particle freezes, by a *bubble at the front*: a tube that follows the front (bel
 ``bubbles.cylinder_speed``) or an egg site (above it), unless its bubbles would be smaller
 than ``bubbles.cloud_radius`` (cloud).  Bubbles live at their own positions, not at
 particles, so their number and size are set by the physical spacing ``lambda`` and radius
-``r`` of :func:`femice.gas.tube_radius`, not by the particle spacing ``s``:
+``r`` (:mod:`femice.gas`, notes 5-6), not by the particle spacing ``s``:
 
 * **Catchment.**  A deposit at ``x`` joins the active bubble of its kind whose tip is
-  nearest sideways (perpendicular to the growth direction ``d``), within
-  ``lambda / 2`` sideways (at least ``s / 2``: no finer than the particles resolve the
-  gas) and from ``max(lambda / 2, s)`` behind to ``l = max(lambda, 2 s)`` ahead of the tip
-  along ``d``; otherwise a new bubble nucleates at ``x``.
+  nearest sideways (perpendicular to the growth direction ``d``), within ``lambda / 2``
+  sideways and from ``max(lambda / 2, s)`` behind to ``l`` ahead of the tip along ``d``;
+  otherwise a new bubble nucleates at ``x``.  A deposit whose ``lambda`` is below ``s``
+  is first split over ``m = (s / lambda)^2`` points of a square lattice across its cell
+  (perpendicular to ``d``), so that bubbles stand ``lambda`` apart at any ``s``.
 * **Growth.**  The tip moves along ``d`` up to the deposit's position along ``d`` (keeping
-  its sideways position: a tube grows straight along the growth direction).  A tube is the
-  ellipsoid from its start to its tip holding its gas, with a radius of at most ``r``
-  (and below the catchment, ``0.9 lambda / 2``); gas beyond that stays in the host's ice as
-  micro-bubbles.  An egg site emits an egg of transverse radius ``r`` and elongation
+  its sideways position: a tube grows straight along the growth direction).  A tube is a
+  cylinder along its path, ``L + s`` long (each deposit stands for a cell ``s`` deep),
+  whose cross-section holds the gas it has collected, up to a radius of ``0.9 lambda / 2``
+  (where it would touch the next bubble); it is drawn as the ellipsoid of the same length
+  and volume.  An egg site emits an egg of transverse radius ``r`` and elongation
   ``bubbles.egg_elongation`` (volume ``V_egg = 4/3 pi q r^3``) at its tip whenever it has
   gathered ``V_egg`` of gas; several eggs from one deposit are set on a small lattice in the
-  deposit's cell (a cube of side ``s``).
-* **Enclosure.**  A bubble is enclosed once the front has moved ``l`` beyond its tip with no
-  gas reaching it.  An enclosed tube stops growing where it would enter a bubble enclosed
-  before it, an egg shrinks about its centre until it leaves a 5 % gap to every bubble
-  enclosed before it (:class:`femice.capsules.Capsules`), and one that would be shorter than
-  a fifth of its size is micro-bubbles.  The gas an egg site holds when it closes becomes
-  one last, smaller egg (or cloud, if that egg is below the cloud radius).
+  deposit's cell (a cube of side ``s``).  So the number of eggs is their gas over
+  ``V_egg``, and the number of tubes is the front's area over ``lambda^2``.
+* **Enclosure.**  A bubble is enclosed once the front has moved
+  ``l = max(v lambda^2 / (4 D), 2 s)`` beyond its tip with no gas reaching it (gas takes
+  ``lambda^2 / (4 D)`` to diffuse ``lambda / 2`` sideways; the floor of two spacings
+  bridges the layers of particles).  An enclosed tube stops growing where it would enter
+  a bubble enclosed before it, an egg shrinks about its centre until it leaves a 5 % gap
+  to every bubble enclosed before it (:class:`femice.capsules.Capsules`), and one that
+  would be smaller than the cloud radius is micro-bubbles.  The gas an egg site holds
+  when it closes becomes one last, smaller egg (or cloud, if that egg is below the cloud
+  radius).
 
 Every deposit is booked as bubble gas of the particle it came from (so no particle holds
 more gas than its volume), and moves to that particle's cloud where a bubble gives it up.
@@ -44,10 +50,8 @@ from scipy.spatial import cKDTree
 from .bubbles import frames_along
 from .capsules import Capsules, segment_distance
 
-__all__ = ["BubbleGrowth", "Fronts", "MIN_KEEP"]
+__all__ = ["BubbleGrowth", "Fronts", "MAX_PARTS"]
 
-#: an egg that must shrink below this share of its long semi-axis is micro-bubbles instead
-MIN_KEEP = 0.2
 #: most parts one deposit is split into (module notes): a spacing of s / 8
 MAX_PARTS = 64
 
@@ -193,7 +197,7 @@ class BubbleGrowth:
         d, v = ev.direction[mask][order], ev.speed[mask][order]
         rows, pos, g, rr, ll = self._split_cells(hosts, gas, r, lam, d, v)
         reach = self._reach(ll, v[rows], t)
-        rmax = np.minimum(rr, 0.9 * reach["join"])
+        rmax = 0.9 * reach["join"]
         tid = self._tubes.assign(pos, d[rows], t, rmax=rmax, **reach)
         for h, k, gk, rh in zip(hosts[rows].tolist(), tid.tolist(), g.tolist(), rr.tolist()):
             if k == len(self._tube_host):       # the deposit that started tube k
@@ -209,8 +213,8 @@ class BubbleGrowth:
     def _geometry(self, tids):
         """Current ellipsoid of tubes ``tids``: (first host, centre, axes, rotation, volume).
 
-        A tube is a cylinder of radius up to ``rmax`` along its path, ``L + s`` long (each
-        deposit stands for a cell ``s`` deep); it is drawn as the ellipsoid of the same
+        A tube is a cylinder of radius up to ``rmax`` (``0.9 lambda / 2``) along its path,
+        ``L + s`` long (each deposit stands for a cell ``s`` deep); it is drawn as the ellipsoid of the same
         length and volume (radius ``sqrt(3 V / (4 pi b))``, ``b = (L + s) / 2``; a sphere of
         the same volume where that would be wider than long).  ``volume`` is the gas it holds,
         at most the cylinder's volume.
@@ -339,9 +343,10 @@ class BubbleGrowth:
         reach = 2.2 * q * float(a.max())
         tree = cKDTree(centres)
         for k in range(1, len(batch)):
-            if f[k] < MIN_KEEP:
+            if a[k] * f[k] < self.a_cloud:
                 continue
-            near = [j for j in tree.query_ball_point(centres[k], reach) if j < k and f[j] >= MIN_KEEP]
+            near = [j for j in tree.query_ball_point(centres[k], reach)
+                    if j < k and a[j] * f[j] >= self.a_cloud]
             if not near:
                 continue
             near = np.array(near)
@@ -350,7 +355,7 @@ class BubbleGrowth:
             dist = segment_distance(np.repeat(centres[k][None], len(near), 0), np.zeros((len(near), 3)),
                                     centres[near] - half, 2 * half)
             f[k] = min(f[k], float(np.min(0.95 * (dist - aj))) / (q * a[k]))
-        keep = f >= MIN_KEEP
+        keep = a * f >= self.a_cloud     # smaller than the cloud radius: micro-bubbles
         f = np.where(keep, f, 0.0)
         for b, fk in zip(batch, f):
             lost = 1.0 - fk ** 3

@@ -68,11 +68,14 @@ State per particle
      higher ice growth velocities", Bari & Hallett 1974), *eggs* otherwise, collected by
      bubbles at the front that live at their own positions (:mod:`femice.bubble_growth`):
      a deposit joins the bubble whose tip lies within ``lambda / 2`` sideways, where
-     ``lambda = r sqrt(pi / phi)`` is the spacing at which tubes of radius ``r`` hold the
-     deposit's gas fraction ``phi`` (5.); a deposit whose ``lambda`` is below the particle
-     spacing is split over ``(s / lambda)^2`` points across its cell, so bubbles stand
-     ``lambda`` apart whatever the particle spacing.  A tube is a cylinder of radius at
-     most ``r`` along the path of its tip, drawn as the ellipsoid of its length and volume;
+     ``lambda = r sqrt(pi / c_w) = 2 (D/v) sqrt((S - 1) c_sat / c_w)`` (5.) with ``c_w``
+     the mean gas content of the water still liquid (dissolved and waiting at the front:
+     the gas the fronts take in; it rises as the water shrinks; one value for the whole
+     container); a deposit whose ``lambda`` is below the particle spacing is split over ``(s / lambda)^2`` points across its cell, so bubbles stand
+     ``lambda`` apart whatever the particle spacing.  A tube is a cylinder along the
+     path of its tip whose cross-section holds the gas it collects (``pi r^2`` per unit
+     length where the water feeds it at ``c_w``; up to ``0.9 lambda / 2``, where it would
+     touch the next), drawn as the ellipsoid of its length and volume;
      an egg site emits an egg of radius ``r`` and elongation ``bubbles.egg_elongation``
      (1.4, femice's reading of "egg shaped") each time it has gathered the egg's volume,
      so the number of eggs is the egg gas over ``V_egg``, not the number of particles.
@@ -84,8 +87,8 @@ State per particle
    beyond its tip with no gas reaching it (the time gas needs to diffuse ``lambda / 2``
    sideways, times ``v``), and then, like an egg when it forms, it stops growing where it
    would enter a bubble enclosed before it (capsule test, 5 % gap; :mod:`femice.capsules`);
-   the gas that no longer fits, and the gas of a tube beyond its cylinder, stays in the
-   ice as micro-bubbles.  Bubbles are final: frames show enclosed bubbles only, which
+   the gas that no longer fits, and the gas of a tube beyond the radius at which it would
+   touch the next, stays in the ice as micro-bubbles.  Bubbles are final: frames show enclosed bubbles only, which
    never change, so the bubble count over frames never decreases.
 
 Gas volumes are at STP, which at the 0 C and 1 atm of the interface is their real
@@ -223,6 +226,9 @@ class PhysicalGas(BubbleGrowth):
         self._t_diffuse = 0.05 * self.s ** 2 / self.D
         del rows
         self._t_acc = 0.0
+        # gas in the water (dissolved and at its interfaces), kept up to date without sums
+        self._gas_in_water = float(air_content) * self.Vp * n
+        self._n_water = n
 
     # -- helpers ----------------------------------------------------------------------
     def _phi(self, v):
@@ -311,7 +317,11 @@ class PhysicalGas(BubbleGrowth):
             tg = touched[got]
             self.v_in[tg] = num[tg] / den[tg]
             self._relieve(tg, water)
-        self._deposit(i, dep, lattice, events, t, is_ice)
+        # the water that feeds the fronts, before this step froze any of it (notes, 6.)
+        c_water = self._gas_in_water / (self._n_water * self.Vp)
+        self._gas_in_water -= float(lattice.sum()) * self.Vp + float(dep.sum())
+        self._n_water -= events.n
+        self._deposit(i, dep, lattice, events, t, is_ice, c_water)
         self.close_inactive(t)
 
     def _relieve(self, j, water):
@@ -324,12 +334,13 @@ class PhysicalGas(BubbleGrowth):
             self.pending[j] += over * self.Vp
             self.c[j] -= over
 
-    def _deposit(self, i, dep, lattice, ev, t, is_ice):
+    def _deposit(self, i, dep, lattice, ev, t, is_ice, c_water):
         r = tube_radius(ev.speed, diffusivity=self.D, supersaturation=self.S,
                         saturation=self.c_sat)
         self.radius[i] = r
-        # the bubble spacing lambda: tubes of radius r that collect the deposit (notes, 5.)
-        lam = r * np.sqrt(np.pi / np.maximum(dep / self.Vp, 1e-300))
+        # the bubble spacing lambda (notes, 5.): tubes of radius r hold the gas c v the
+        # front takes in from water of concentration c
+        lam = r * np.sqrt(np.pi / max(c_water, 1e-300))
         # gas fraction <= 1: spill what does not fit to the cloud of the ice neighbours
         room = np.maximum(self.Vp * (1.0 - lattice), 0.0)
         excess = np.maximum(dep - room, 0.0)
