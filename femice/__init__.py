@@ -28,7 +28,7 @@ from .io import ResultFolder, load_result
 from . import export  # noqa: E402  (femice.export after `import femice`)
 from .sweep import sweep
 
-__version__ = "0.2.0"
+__version__ = "0.2.1"
 
 __all__ = [
     "Scene",

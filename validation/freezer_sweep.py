@@ -4,7 +4,9 @@ The sphere mould (``meshes/sphere_mould.toml``) in still freezer air (h = 10 W/(
 every wall), physical heat and gas models, three freezer temperatures and several seeds
 of the particle seeding (the run-to-run spread).  A colder freezer freezes faster: the
 clear shell must get thinner, the opaque part larger, the bubbles more numerous and
-thinner (radius ~ D / v, Yoshimura et al. 2008), and more of the air cloud.
+thinner (radius ~ D / v, Yoshimura et al. 2008), the tubes that hold the bubble air
+shorter (gas-weighted elongation; the count of bubbles is dominated at every freezer by
+the small eggs of the last-frozen core, whose median elongation is the egg's 1.4).
 
     python validation/freezer_sweep.py [COUNT] [SEEDS]     # default 20000 particles, 3 seeds
 """
@@ -25,7 +27,8 @@ from validation.gas_scenes import measure, physical  # noqa: E402
 
 TEMPERATURES = (-5.0, -18.0, -30.0)
 KEYS = ("opaque_fraction", "milky_fraction", "n_bubbles", "bubbles_per_cm3", "median_elongation",
-        "gas_weighted_elongation", "median_radius_mm", "air_bubbles", "air_cloud",
+        "gas_weighted_elongation", "median_radius_mm", "gas_weighted_radius_mm", "air_bubbles",
+        "air_cloud",
         "freeze_time_h", "max_gas_fraction", "max_field_density", "air_error")
 
 
@@ -68,8 +71,9 @@ def main() -> None:  # pragma: no cover - full size and plots
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(1, 4, figsize=(15, 3.6))
-    for a, k in zip(ax, ("opaque_fraction", "bubbles_per_cm3", "median_elongation", "air_cloud")):
+    fig, ax = plt.subplots(1, 5, figsize=(18, 3.6))
+    for a, k in zip(ax, ("milky_fraction", "bubbles_per_cm3", "gas_weighted_elongation",
+                         "gas_weighted_radius_mm", "air_cloud")):
         for T in TEMPERATURES:
             v = [r[k] for r in rows if r["temperature_C"] == T]
             a.plot([T] * len(v), v, "o", color="C0")
