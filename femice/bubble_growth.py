@@ -194,7 +194,7 @@ class BubbleGrowth:
     def _grow_tubes(self, hosts, gas, r, lam, ev, mask, t):
         order = np.argsort(ev.time[mask], kind="stable")
         hosts, gas, r, lam = hosts[order], gas[order], r[order], lam[order]
-        d, v = ev.direction[mask][order], ev.speed[mask][order]
+        d, v = _unit(ev.direction[mask][order]), ev.speed[mask][order]
         rows, pos, g, rr, ll = self._split_cells(hosts, gas, r, lam, d, v)
         reach = self._reach(ll, v[rows], t)
         rmax = 0.9 * reach["join"]
@@ -287,7 +287,7 @@ class BubbleGrowth:
     def _make_eggs(self, hosts, gas, r, lam, ev, mask, t):
         order = np.argsort(ev.time[mask], kind="stable")
         hosts, gas, r, lam = hosts[order], gas[order], r[order], lam[order]
-        d, v = ev.direction[mask][order], ev.speed[mask][order]
+        d, v = _unit(ev.direction[mask][order]), ev.speed[mask][order]
         reach = self._reach(lam, v, t)
         sid = self._sites.assign(self.x[hosts], d, t, rmax=r, **reach)
         batch = []     # (site, host, centre (3,), radius, direction, parts [[host, gas]...])
@@ -424,6 +424,14 @@ class BubbleGrowth:
         keep = ~gone
         return (first[keep], c[keep], ax[keep], R[keep], V[keep], np.arange(nt)[keep],
                 final[keep])
+
+
+def _unit(d):
+    """Growth directions, with +z where the temperature gradient vanished (zero rows)."""
+    d = np.array(d, dtype=float)
+    n = np.linalg.norm(d, axis=1)
+    d[n == 0] = (0.0, 0.0, 1.0)
+    return d / np.where(n == 0, 1.0, n)[:, None]
 
 
 def _split(parts):

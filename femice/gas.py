@@ -226,6 +226,8 @@ class PhysicalGas(BubbleGrowth):
         self._t_diffuse = 0.05 * self.s ** 2 / self.D
         del rows
         self._t_acc = 0.0
+        # no bubble spacing beyond the container (a front at rest: v -> 0, lambda -> inf)
+        self._extent = float(np.ptp(x, axis=0).max()) + self.s
         # gas in the water (dissolved and at its interfaces), kept up to date without sums
         self._gas_in_water = float(air_content) * self.Vp * n
         self._n_water = n
@@ -340,7 +342,7 @@ class PhysicalGas(BubbleGrowth):
         self.radius[i] = r
         # the bubble spacing lambda (notes, 5.): tubes of radius r hold the gas c v the
         # front takes in from water of concentration c
-        lam = r * np.sqrt(np.pi / max(c_water, 1e-300))
+        lam = np.minimum(r * np.sqrt(np.pi / max(c_water, 1e-300)), self._extent)
         # gas fraction <= 1: spill what does not fit to the cloud of the ice neighbours
         room = np.maximum(self.Vp * (1.0 - lattice), 0.0)
         excess = np.maximum(dep - room, 0.0)

@@ -137,3 +137,36 @@ def test_a_colder_freezer_makes_more_smaller_bubbles_and_more_cloud():
         assert m["air_error"] <= 1e-9 and m["max_gas_fraction"] <= 1 + 1e-9
         assert m["max_field_density"] <= 1 + 1e-9 and m["field_outside_max"] == 0
         assert m["opaque_r_over_mean"] < 0.8  # the opaque ice is a central core
+
+
+def test_a_front_at_rest_or_without_direction_gives_finite_bubbles():
+    """Speed 0 (lambda -> inf) and a vanished gradient (no growth direction) must not
+    make NaN or infinite bubbles (nor overflow on the way), and the air stays conserved."""
+    import warnings
+
+    from femice.front import FreezeEvents
+    from femice.gas import PhysicalGas, neighbour_graph
+    from femice.scene import AirSpec, BubbleSpec
+
+    s = 1e-3
+    g = np.stack(np.meshgrid(*[np.arange(k) for k in (6, 6, 12)], indexing="ij"), -1).reshape(-1, 3)
+    x = (g + 0.5) * s
+    gas = PhysicalGas(x, spacing=s, volume=s ** 3, graph=neighbour_graph(x, 1.9 * s),
+                      air_content=0.2, air=AirSpec(model="physical"), bubbles=BubbleSpec())
+    is_ice = np.zeros(len(x), bool)
+    warnings.simplefilter("error", RuntimeWarning)   # restored by pytest after the test
+    for k in range(12):
+        new = np.flatnonzero(g[:, 2] == k)
+        is_ice[new] = True
+        speed = np.full(len(new), 2e-6 if k % 2 else 0.0)
+        direction = np.zeros((len(new), 3)) if k % 3 == 0 else np.tile([0, 0, 1.0], (len(new), 1))
+        gas.step(is_ice, FreezeEvents(new, np.full(len(new), 100.0 * k), direction, speed),
+                 100.0, 100.0 * (k + 1))
+    gas.finish()
+    st = gas.state(is_ice, np.zeros(len(x)))
+    b = st.bubbles
+    assert b.n > 0
+    for a in (b.center, b.axes, b.rotation, b.volume):
+        assert np.isfinite(a).all()
+    total = 0.2 * s ** 3 * len(x)
+    assert abs(sum(st.budget.values()) - total) <= 1e-12 * total
