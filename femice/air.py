@@ -48,7 +48,8 @@ from __future__ import annotations
 import numpy as np
 
 from .bubbles import BUBBLE, CLEAR, CLOUDY, evaluate
-from .gas import GasState, neighbour_graph
+from .gas import GasState
+from .particles import neighbour_graph
 
 __all__ = ["AirTransfer", "PaperAir"]
 
@@ -125,7 +126,7 @@ class PaperAir:
     spacing, volume : float
         Particle spacing s [m] and water volume per particle V_p [m^3].
     graph : tuple
-        :func:`femice.gas.neighbour_graph` within ``particles.neighbour_radius`` spacings
+        :func:`femice.particles.neighbour_graph` within ``particles.neighbour_radius`` spacings
         (handed over: its distances become the weights, in place).
     air_content : float
         Initial dissolved air [-].

@@ -21,7 +21,7 @@ import numpy as np
 from .errors import SceneError
 from .scene import ParticleSpec
 
-__all__ = ["Particles", "seed_particles", "WATER", "ICE", "spacing_for_count"]
+__all__ = ["Particles", "seed_particles", "neighbour_graph", "WATER", "ICE", "spacing_for_count"]
 
 WATER = np.int8(0)
 ICE = np.int8(1)
@@ -79,6 +79,63 @@ class Particles:
             direction=np.zeros((n, 3)),
             front_speed=np.zeros(n),
         )
+
+
+def neighbour_graph(x: np.ndarray, radius: float, *, chunk: int = 1 << 16):
+    """Neighbour lists within ``radius`` (CSR with sorted rows, no self pairs), built once.
+
+    The pairs come from scipy's k-d tree (``sparse_distance_matrix``) a block of
+    ``chunk`` rows at a time, so that only one block's pair list exists as COO
+    (24 bytes a pair) beside the result (12 bytes a pair, grown in place): 1M particles
+    within 1.9 spacings have 26M pairs, whose COO list for all rows at once and its CSR
+    copy made the run's peak memory (+1.4 GB; +0.5 GB in blocks).  The pairs, distances
+    and their order are those of one query over all rows (a CSR matrix with sorted rows).
+
+    Parameters
+    ----------
+    x : (n, 3) float
+        Positions [m].
+    radius : float
+        Neighbour radius [m] (pairs with ``d <= radius``; pairs at distance 0 are dropped).
+    chunk : int
+        Rows per block.
+
+    Returns
+    -------
+    indptr : (n + 1,) int64
+    indices : (nnz,) int32
+    distance : (nnz,) float [m]
+    """
+    import scipy.sparse as sp
+    from scipy.spatial import cKDTree
+
+    x = np.asarray(x, dtype=float)
+    n = len(x)
+    tree = cKDTree(x)
+    indptr = np.zeros(n + 1, dtype=np.int64)
+    indices, distance = np.zeros(0, dtype=np.int32), np.zeros(0)
+    for a in range(0, n, chunk):
+        b = min(a + chunk, n)
+        pairs = cKDTree(x[a:b]).sparse_distance_matrix(tree, radius, output_type="ndarray")
+        D = sp.csr_matrix((pairs["v"], (pairs["i"], pairs["j"])), shape=(b - a, n))
+        del pairs
+        D.eliminate_zeros()   # the self pairs (and coincident points) have distance 0
+        D.sort_indices()
+        k0 = indptr[a]
+        indptr[a + 1:b + 1] = k0 + D.indptr[1:]
+        k1 = int(indptr[b])
+        if k1 > len(indices):
+            # grown in place (realloc of a large block remaps its pages, no copy of the
+            # pairs so far): room for the rest at this chunk's pairs per row, plus 10 %
+            cap = int(1.1 * k1 * n / b) + 1
+            indices.resize(cap, refcheck=False)
+            distance.resize(cap, refcheck=False)
+        indices[k0:k1] = D.indices
+        distance[k0:k1] = D.data
+    nnz = int(indptr[-1])
+    indices.resize(nnz, refcheck=False)
+    distance.resize(nnz, refcheck=False)
+    return indptr, indices, distance
 
 
 def spacing_for_count(volume: float, count: int) -> float:

@@ -36,8 +36,8 @@ from .bubbles import BUBBLE, CLEAR, CLOUDY, Bubbles
 from .container import Container, container_volume, mesh_container
 from .errors import FemiceError
 from .front import detect_freezing
-from .gas import PhysicalGas, neighbour_graph
-from .particles import ICE, Particles, seed_particles, spacing_for_count
+from .gas import PhysicalGas
+from .particles import ICE, Particles, neighbour_graph, seed_particles, spacing_for_count
 from .scene import Scene
 
 AIR_MODELS = {"paper": PaperAir, "physical": PhysicalGas}

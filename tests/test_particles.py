@@ -67,3 +67,22 @@ def test_prefilter_on_a_box_keeps_every_node_inside():
     x, start, n = _jittered_lattice(c, 0.0021, 0.0003, 2)
     assert np.all((x > c.bounds[0]) & (x < c.bounds[1]))  # every point is in the cube
     assert _lattice_candidates(c.p, c.t, start, 0.0021, n, 0.0003).all()
+
+
+@pytest.mark.parametrize("chunk", [7, 64, 1 << 16])
+def test_neighbour_graph_is_every_pair_within_the_radius_whatever_the_blocks(chunk):
+    # brute force over all pairs: the blocked k-d tree query must find exactly the pairs
+    # with 0 < d <= r, rows sorted, and the growth of its arrays must not lose any
+    rng = np.random.default_rng(3)
+    x = rng.random((300, 3))
+    x[10] = x[11]                        # a coincident pair (distance 0) is dropped
+    r = 0.2
+    indptr, indices, dist = P.neighbour_graph(x, r, chunk=chunk)
+    d = np.linalg.norm(x[:, None, :] - x[None, :, :], axis=2)
+    want = (d <= r) & (d > 0)
+    assert indptr[0] == 0 and indptr[-1] == len(indices) == want.sum()
+    for i in range(len(x)):
+        row = indices[indptr[i]:indptr[i + 1]]
+        np.testing.assert_array_equal(row, np.flatnonzero(want[i]))
+        np.testing.assert_allclose(dist[indptr[i]:indptr[i + 1]], d[i, row], rtol=1e-12)
+    assert indices.dtype == np.int32 and indptr.dtype == np.int64
