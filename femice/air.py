@@ -35,7 +35,10 @@ conserved to round-off.  ``r = particles.neighbour_radius * spacing``: the paper
 ``d <= 1`` in units of the particle radius.
 
 The neighbour lists and weights are built once (particles never move); each
-step only visits the "front": ice particles that still had water neighbours.
+step only visits the "front": the pairs of an ice particle and a water neighbour,
+kept as lists sorted by the ice particle (a particle's pairs join when it freezes,
+a pair leaves when its water particle freezes), so that the sums run in the same
+order as over the neighbour lists of the front particles in index order.
 
 This is the paper's model (``air.model = "paper"``), kept beside the physical one
 (:mod:`femice.gas`).  ``tau`` has no measured value: it is femice's reading of Eq. 4, and
@@ -73,7 +76,13 @@ class AirTransfer:
         self.weight = np.reciprocal(dist, out=dist)  # in place: the graph is handed over
         self.tau = expulsion_time
         self.n = len(x)
-        self._front = np.zeros(len(x), dtype=bool)
+        # the front's pairs (ice particle i, water neighbour j, W_ij) sorted by i, each
+        # row in the graph's order: visiting only these, not every neighbour of every
+        # front particle, skips the ice-ice pairs (3/4 of them on the 295k cube)
+        self._own = np.zeros(0, dtype=np.int32)
+        self._nb = np.zeros(0, dtype=np.int32)
+        self._w = np.zeros(0)
+        self._seen = np.zeros(len(x), dtype=bool)  # i has joined the front
 
     @property
     def n_pairs(self) -> int:
@@ -87,29 +96,47 @@ class AirTransfer:
         air : (n,) float
             DP per particle [m^3 of gas]; updated in place.
         is_ice : (n,) bool
-            Phase after this step's update.
+            Phase after this step's update (ice stays ice: a pair whose water particle
+            froze is dropped for good).
         newly_frozen : (m,) int
             Particles that froze in this step (they join the front).
         dt : float
             Step length [s].
         """
-        self._front[newly_frozen] = True
-        cand = np.flatnonzero(self._front)
-        if len(cand) == 0:
+        new = np.unique(np.asarray(newly_frozen, dtype=np.int64))
+        new = new[~self._seen[new]]  # a particle joins once (ice stays ice)
+        self._seen[new] = True
+        wet = ~is_ice[self._nb]          # only pairs with water matter from here on
+        own, nb, w = self._own[wet], self._nb[wet], self._w[wet]
+        if len(new):
+            start = self.indptr[new]
+            cnt = self.indptr[new + 1] - start
+            pos = np.arange(int(cnt.sum())) + np.repeat(start - (np.cumsum(cnt) - cnt), cnt)
+            nb_new = self.indices[pos]
+            keep = ~is_ice[nb_new]
+            row = np.repeat(np.arange(len(new)), cnt)[keep]
+            own_new, nb_new, w_new = new.astype(np.int32)[row], nb_new[keep], self.weight[pos[keep]]
+            # merge the new rows into the lists, which stay sorted by i (the new ones go
+            # before the first old pair of a larger i; both sides are sorted)
+            dest = np.searchsorted(own, new)[row] + np.arange(len(row))
+            old = np.ones(len(own) + len(own_new), dtype=bool)
+            old[dest] = False
+            merged = []
+            for a, b in ((own, own_new), (nb, nb_new), (w, w_new)):
+                m = np.empty(len(old), dtype=a.dtype)
+                m[dest], m[old] = b, a
+                merged.append(m)
+            own, nb, w = merged
+        self._own, self._nb, self._w = own, nb, w
+        if len(own) == 0:
             return
-        start = self.indptr[cand]
-        cnt = self.indptr[cand + 1] - start
-        owner = np.repeat(np.arange(len(cand), dtype=np.int32), cnt)
-        pos = np.arange(len(owner)) + np.repeat(start - (np.cumsum(cnt) - cnt), cnt)
-        nb = self.indices[pos]
-        wet = np.flatnonzero(~is_ice[nb])  # only pairs with water matter from here on
-        owner, nb, w = owner[wet], nb[wet], self.weight[pos[wet]]
+        step_up = np.concatenate(([False], own[1:] != own[:-1]))
+        owner = np.cumsum(step_up, dtype=np.int64)   # rank of i in the active front
+        step_up[0] = True
+        cand = own[step_up]              # the active front, ascending
         total = np.bincount(owner, weights=w, minlength=len(cand))
-        active = total > 0
-        self._front[cand[~active]] = False  # no water left around it: it never gives again
         # per unit weight: what each active ice particle hands to its water neighbours
-        rate = np.zeros(len(cand))
-        rate[active] = air[cand[active]] * (-np.expm1(-dt / self.tau)) / total[active]
+        rate = air[cand] * (-np.expm1(-dt / self.tau)) / total
         share = rate[owner] * w
         give = np.bincount(owner, weights=share, minlength=len(cand))  # sum_j share_ij
         air += np.bincount(nb, weights=share, minlength=self.n)
