@@ -122,7 +122,10 @@ class FEHeatSolver(HeatSolver):
     mass_rows : (n_dofs,) float
         Row sums of the mass matrix [m^3]: ``heat_content = mass_rows @ u``.
     mesh, basis
-        The scikit-fem mesh (with named boundaries) and basis.
+        The scikit-fem mesh (with named boundaries) and basis.  The basis (its basis
+        values at the quadrature points: 0.14 GB for 235k tetrahedra) is dropped once the
+        set-up is done and made again on access; the solver keeps its mapping, element
+        and DOF map.
     """
 
     kind = "fe"
@@ -148,7 +151,9 @@ class FEHeatSolver(HeatSolver):
         else:
             self.mesh = curved_mesh(container, scene)
             element = ElementTetP2()
-        self.basis = basis = Basis(self.mesh, element)
+        basis = Basis(self.mesh, element)
+        self._basis = None     # dropped after the set-up (the basis property makes it again)
+        self._element, self._mapping, self._n_dofs = element, basis.mapping, basis.N
         E, n = container.n_elements, basis.N
         self.n_vertices = container.n_nodes
         laplace, mass, load = _forms()
@@ -274,8 +279,10 @@ class FEHeatSolver(HeatSolver):
         self._K = sp.csr_matrix((np.zeros(pattern.nnz), pattern.indices, pattern.indptr),
                                 shape=(n, n))
         self._M = sp.csr_matrix((self._Mdata, pattern.indices, pattern.indptr), shape=(n, n))
-        self._B_II, self._B_ID = self._B[self._map_II].tocsr(), self._B[self._map_ID].tocsr()
-        self._B_II_csc, self._B_ID_csc = self._B_II.tocsc(), self._B_ID.tocsc()
+        # by column only (the full products in CSC order equal the CSR ones bitwise: each
+        # row is summed over its columns in ascending order either way)
+        self._B_II_csc = self._B[self._map_II].tocsc()
+        self._B_ID_csc = self._B[self._map_ID].tocsc()
         self._M_II, self._M_ID = self._Mdata[self._map_II], self._Mdata[self._map_ID]
         self._R_II, self._R_ID = self._Rdata[self._map_II], self._Rdata[self._map_ID]
         self._Ka_II = np.zeros(len(self._map_II))
@@ -293,7 +300,7 @@ class FEHeatSolver(HeatSolver):
         sel = np.flatnonzero(curved_elements(self.mesh, self.container)[self.particle_elem])
         if len(sel) == 0:
             return X
-        mp, e = self.basis.mapping, self.particle_elem[sel]
+        mp, e = self._mapping, self.particle_elem[sel]
         Xs = X[:, sel, None].copy()
         for _ in range(8):
             dX = np.einsum("ijk,jk->ik", mp.invDF(Xs, tind=e)[..., 0],
@@ -331,6 +338,16 @@ class FEHeatSolver(HeatSolver):
 
     # -- the heat-solver interface ---------------------------------------------------
     @property
+    def basis(self):
+        """scikit-fem's ``Basis`` on :attr:`mesh` (made again on first access: the set-up's
+        one is dropped, see the class notes)."""
+        if self._basis is None:
+            from skfem import Basis
+
+            self._basis = Basis(self.mesh, self._element, mapping=self._mapping)
+        return self._basis
+
+    @property
     def n_cells(self) -> int:
         return self.container.n_elements
 
@@ -343,7 +360,7 @@ class FEHeatSolver(HeatSolver):
         return self.mass_rows
 
     def summary_info(self) -> dict:
-        return {"fe": {"order": self.order, "n_dofs": int(self.basis.N)}}
+        return {"fe": {"order": self.order, "n_dofs": int(self._n_dofs)}}
 
     def frame_mesh(self, u, W, alpha):
         """The mesh as a :class:`meshio.Mesh`: ``tetra`` (P1) or ``tetra10`` (P2, VTK node
@@ -354,7 +371,7 @@ class FEHeatSolver(HeatSolver):
             points, cells = self.container.p, [("tetra", self.container.t)]
         else:
             points = self.mesh.doflocs.T
-            cells = [("tetra10", self.basis.element_dofs.T)]
+            cells = [("tetra10", self._dofs.T)]
         return meshio.Mesh(np.asarray(points, dtype=np.float64), cells,
                            point_data={"temperature": np.asarray(u, dtype=np.float64)},
                            cell_data={"W": [np.asarray(W, dtype=np.float64)],
@@ -419,8 +436,8 @@ class FEHeatSolver(HeatSolver):
         """Interior/Dirichlet blocks of ``K_alpha = B @ alpha``, updated where alpha changed."""
         a = self.alpha
         if self._since_refresh >= self._REFRESH or not np.isfinite(self._alpha_used[0]):
-            self._Ka_II[:] = self._B_II @ a
-            self._Ka_ID[:] = self._B_ID @ a
+            self._Ka_II[:] = self._B_II_csc @ a
+            self._Ka_ID[:] = self._B_ID_csc @ a
             self._since_refresh = 0
         else:
             d = a - self._alpha_used
@@ -541,13 +558,13 @@ class FEHeatSolver(HeatSolver):
         idx = np.asarray(idx, dtype=np.int64)
         e = self.particle_elem[idx]
         X = self._X[:, idx, None]
-        invDF = self.basis.mapping.invDF(X, tind=e)           # (3, 3, n, 1)
+        invDF = self._mapping.invDF(X, tind=e)                # (3, 3, n, 1)
         g = np.zeros((3, len(idx)))
         # sum_k grad phi_k = 0: differences to the first node make a constant field's
         # gradient exactly 0 (an element with all its nodes on a Dirichlet wall)
         u0 = self.u[self._dofs[0, e]]
-        for k in range(1, self.basis.Nbfun):
-            dphi = self.basis.elem.lbasis(X, k)[1]            # (3, n, 1)
+        for k in range(1, self._dofs.shape[0]):
+            dphi = self._element.lbasis(X, k)[1]              # (3, n, 1)
             g += np.einsum("ijk,ik->jk", invDF[..., 0], dphi[..., 0]) \
                 * (self.u[self._dofs[k, e]] - u0)
         return g.T
