@@ -162,12 +162,19 @@ class FEHeatSolver(HeatSolver):
         K_el = laplace.elemental(basis)
         rows, cols = K_el.indices
         el_of = np.arange(len(K_el.data)) % E     # data is ordered (j, i, element)
-        pattern = sp.csr_matrix((np.ones(len(rows)), (rows, cols)), shape=(n, n))
-        pattern.sum_duplicates()
-        pattern.sort_indices()
+        # the pattern's entries in CSR order (sorted rows) are the sorted unique keys
+        # r n + c, and each element entry's position in the CSR data is its key's rank
+        keys, pos = np.unique(np.asarray(rows, dtype=np.int64) * n + cols, return_inverse=True)
+        del rows, cols
+        indptr = np.zeros(n + 1, dtype=np.int64)
+        np.cumsum(np.bincount(keys // n, minlength=n), out=indptr[1:])
+        itype = np.int32 if len(keys) < 2 ** 31 and n < 2 ** 31 else np.int64
+        pattern = sp.csr_matrix((np.bincount(pos, minlength=len(keys)).astype(float),
+                                 (keys % n).astype(itype), indptr.astype(itype)), shape=(n, n))
+        del keys
         self._pattern = pattern
-        pos = self._positions(rows, cols)
         self._B = sp.csr_matrix((K_el.data, (pos, el_of)), shape=(pattern.nnz, E))
+        del K_el, pos, el_of
 
         # mass: consistent from the form; lumped = its row sums (int phi_i, as sum_j phi_j
         # = 1) on the diagonal
