@@ -377,7 +377,7 @@ def run(scene: Scene | str | Path, *, progress: Callable[[Progress], None] | Non
     sv = scene.solver
     n = particles.n
     is_ice = np.zeros(n, dtype=bool)
-    T_old = particles.temperature.copy()
+    T_old = particles.temperature   # the temperature before the step (updated in place)
     T_new = np.empty(n)
     Tf = scene.model.freezing_point
     extent = float(np.min(container.bounds[1] - container.bounds[0]))
@@ -442,7 +442,6 @@ def run(scene: Scene | str | Path, *, progress: Callable[[Progress], None] | Non
         c1 = time.perf_counter()
         gas.step(is_ice, ev, dt, t_sim + dt)
         tl["gas"] += time.perf_counter() - c1
-        particles.temperature[:] = T_new
         T_old[:] = T_new
         solver.set_phase(is_ice)
         t_sim += dt

@@ -93,6 +93,22 @@ def _forms():
     return laplace, mass, load
 
 
+def _add_major_product(m, major, values, out):
+    """``out += m[:, major] @ values`` for CSC ``m`` (``values`` None: all ones), or
+    ``out += m[major].sum(axis=0)`` for CSR ``m``, without building the sub-matrix.
+
+    The entries are taken major index by major index, in storage order, and summed
+    from zero before the one addition to ``out``: the sums scipy's product and row sum
+    form, in the same order (bitwise the same), minus the cost of slicing a matrix
+    every step.
+    """
+    start = m.indptr[major]
+    cnt = m.indptr[major + 1] - start
+    pos = np.arange(int(cnt.sum())) + np.repeat(start - (np.cumsum(cnt) - cnt), cnt)
+    w = m.data[pos] if values is None else m.data[pos] * np.repeat(values, cnt)
+    out += np.bincount(m.indices[pos], weights=w, minlength=len(out))
+
+
 class FEHeatSolver(HeatSolver):
     """Finite-element heat solver (P1 or curved P2) with per-element diffusivity.
 
@@ -423,7 +439,7 @@ class FEHeatSolver(HeatSolver):
             if len(new):
                 np.add.at(self._ice_in_elem, self.particle_elem[new], 1.0)
                 if len(self._empty):
-                    self._w_empty += np.asarray(self._QT_empty[new].sum(axis=0)).ravel()
+                    _add_major_product(self._QT_empty, new, None, self._w_empty)
         self._ice_prev = is_ice.copy()
         np.divide(self._ice_in_elem, np.maximum(self._count, 1), out=self.W)
         if len(self._empty):
@@ -450,8 +466,9 @@ class FEHeatSolver(HeatSolver):
             d = a - self._alpha_used
             ch = np.flatnonzero(d)
             if len(ch):
-                self._Ka_II += self._B_II_csc[:, ch] @ d[ch]
-                self._Ka_ID += self._B_ID_csc[:, ch] @ d[ch]
+                dch = d[ch]
+                _add_major_product(self._B_II_csc, ch, dch, self._Ka_II)
+                _add_major_product(self._B_ID_csc, ch, dch, self._Ka_ID)
         self._alpha_used[:] = a
         self._since_refresh += 1
 
