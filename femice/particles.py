@@ -81,11 +81,11 @@ class Particles:
         )
 
 
-def neighbour_graph(x: np.ndarray, radius: float, *, chunk: int = 1 << 16):
+def neighbour_graph(x: np.ndarray, radius: float, *, chunk: int = 1 << 14):
     """Neighbour lists within ``radius`` (CSR with sorted rows, no self pairs), built once.
 
     The pairs come from scipy's k-d tree (``sparse_distance_matrix``) a block of
-    ``chunk`` rows at a time, so that only one block's pair list exists as COO
+    ``chunk`` rows at a time (16k), so that only one block's pair list exists as COO
     (24 bytes a pair) beside the result (12 bytes a pair, grown in place): 1M particles
     within 1.9 spacings have 26M pairs, whose COO list for all rows at once and its CSR
     copy made the run's peak memory (+1.4 GB; +0.5 GB in blocks).  The pairs, distances

@@ -284,7 +284,7 @@ def _rss_marks(S, marks: dict):
 
 def _setup_detail(result) -> dict:
     """Re-time the three parts of the set-up phase on the finished run's objects."""
-    from femice.gas import neighbour_graph
+    from femice.particles import neighbour_graph
     from femice.heat import make_solver
 
     c, sc, x = result.container, result.scene, result.particles.x
