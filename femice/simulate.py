@@ -36,8 +36,8 @@ from .bubbles import BUBBLE, CLEAR, CLOUDY, Bubbles
 from .container import Container, container_volume, mesh_container
 from .errors import FemiceError
 from .front import detect_freezing
-from .gas import PhysicalGas, neighbour_graph
-from .particles import ICE, Particles, seed_particles, spacing_for_count
+from .gas import PhysicalGas
+from .particles import ICE, Particles, neighbour_graph, seed_particles, spacing_for_count
 from .scene import Scene
 
 AIR_MODELS = {"paper": PaperAir, "physical": PhysicalGas}
@@ -377,7 +377,7 @@ def run(scene: Scene | str | Path, *, progress: Callable[[Progress], None] | Non
     sv = scene.solver
     n = particles.n
     is_ice = np.zeros(n, dtype=bool)
-    T_old = particles.temperature.copy()
+    T_old = particles.temperature   # the temperature before the step (updated in place)
     T_new = np.empty(n)
     Tf = scene.model.freezing_point
     extent = float(np.min(container.bounds[1] - container.bounds[0]))
@@ -442,7 +442,6 @@ def run(scene: Scene | str | Path, *, progress: Callable[[Progress], None] | Non
         c1 = time.perf_counter()
         gas.step(is_ice, ev, dt, t_sim + dt)
         tl["gas"] += time.perf_counter() - c1
-        particles.temperature[:] = T_new
         T_old[:] = T_new
         solver.set_phase(is_ice)
         t_sim += dt

@@ -93,6 +93,22 @@ def _forms():
     return laplace, mass, load
 
 
+def _add_major_product(m, major, values, out):
+    """``out += m[:, major] @ values`` for CSC ``m`` (``values`` None: all ones), or
+    ``out += m[major].sum(axis=0)`` for CSR ``m``, without building the sub-matrix.
+
+    The entries are taken major index by major index, in storage order, and summed
+    from zero before the one addition to ``out``: the sums scipy's product and row sum
+    form, in the same order (bitwise the same), minus the cost of slicing a matrix
+    every step.
+    """
+    start = m.indptr[major]
+    cnt = m.indptr[major + 1] - start
+    pos = np.arange(int(cnt.sum())) + np.repeat(start - (np.cumsum(cnt) - cnt), cnt)
+    w = m.data[pos] if values is None else m.data[pos] * np.repeat(values, cnt)
+    out += np.bincount(m.indices[pos], weights=w, minlength=len(out))
+
+
 class FEHeatSolver(HeatSolver):
     """Finite-element heat solver (P1 or curved P2) with per-element diffusivity.
 
@@ -122,7 +138,10 @@ class FEHeatSolver(HeatSolver):
     mass_rows : (n_dofs,) float
         Row sums of the mass matrix [m^3]: ``heat_content = mass_rows @ u``.
     mesh, basis
-        The scikit-fem mesh (with named boundaries) and basis.
+        The scikit-fem mesh (with named boundaries) and basis.  The basis (its basis
+        values at the quadrature points: 0.14 GB for 235k tetrahedra) is dropped once the
+        set-up is done and made again on access; the solver keeps its mapping, element
+        and DOF map.
     """
 
     kind = "fe"
@@ -148,7 +167,9 @@ class FEHeatSolver(HeatSolver):
         else:
             self.mesh = curved_mesh(container, scene)
             element = ElementTetP2()
-        self.basis = basis = Basis(self.mesh, element)
+        basis = Basis(self.mesh, element)
+        self._basis = None     # dropped after the set-up (the basis property makes it again)
+        self._element, self._mapping, self._n_dofs = element, basis.mapping, basis.N
         E, n = container.n_elements, basis.N
         self.n_vertices = container.n_nodes
         laplace, mass, load = _forms()
@@ -157,12 +178,19 @@ class FEHeatSolver(HeatSolver):
         K_el = laplace.elemental(basis)
         rows, cols = K_el.indices
         el_of = np.arange(len(K_el.data)) % E     # data is ordered (j, i, element)
-        pattern = sp.csr_matrix((np.ones(len(rows)), (rows, cols)), shape=(n, n))
-        pattern.sum_duplicates()
-        pattern.sort_indices()
+        # the pattern's entries in CSR order (sorted rows) are the sorted unique keys
+        # r n + c, and each element entry's position in the CSR data is its key's rank
+        keys, pos = np.unique(np.asarray(rows, dtype=np.int64) * n + cols, return_inverse=True)
+        del rows, cols
+        indptr = np.zeros(n + 1, dtype=np.int64)
+        np.cumsum(np.bincount(keys // n, minlength=n), out=indptr[1:])
+        itype = np.int32 if len(keys) < 2 ** 31 and n < 2 ** 31 else np.int64
+        pattern = sp.csr_matrix((np.bincount(pos, minlength=len(keys)).astype(float),
+                                 (keys % n).astype(itype), indptr.astype(itype)), shape=(n, n))
+        del keys
         self._pattern = pattern
-        pos = self._positions(rows, cols)
         self._B = sp.csr_matrix((K_el.data, (pos, el_of)), shape=(pattern.nnz, E))
+        del K_el, pos, el_of
 
         # mass: consistent from the form; lumped = its row sums (int phi_i, as sum_j phi_j
         # = 1) on the diagonal
@@ -274,8 +302,10 @@ class FEHeatSolver(HeatSolver):
         self._K = sp.csr_matrix((np.zeros(pattern.nnz), pattern.indices, pattern.indptr),
                                 shape=(n, n))
         self._M = sp.csr_matrix((self._Mdata, pattern.indices, pattern.indptr), shape=(n, n))
-        self._B_II, self._B_ID = self._B[self._map_II].tocsr(), self._B[self._map_ID].tocsr()
-        self._B_II_csc, self._B_ID_csc = self._B_II.tocsc(), self._B_ID.tocsc()
+        # by column only (the full products in CSC order equal the CSR ones bitwise: each
+        # row is summed over its columns in ascending order either way)
+        self._B_II_csc = self._B[self._map_II].tocsc()
+        self._B_ID_csc = self._B[self._map_ID].tocsc()
         self._M_II, self._M_ID = self._Mdata[self._map_II], self._Mdata[self._map_ID]
         self._R_II, self._R_ID = self._Rdata[self._map_II], self._Rdata[self._map_ID]
         self._Ka_II = np.zeros(len(self._map_II))
@@ -293,7 +323,7 @@ class FEHeatSolver(HeatSolver):
         sel = np.flatnonzero(curved_elements(self.mesh, self.container)[self.particle_elem])
         if len(sel) == 0:
             return X
-        mp, e = self.basis.mapping, self.particle_elem[sel]
+        mp, e = self._mapping, self.particle_elem[sel]
         Xs = X[:, sel, None].copy()
         for _ in range(8):
             dX = np.einsum("ijk,jk->ik", mp.invDF(Xs, tind=e)[..., 0],
@@ -331,6 +361,16 @@ class FEHeatSolver(HeatSolver):
 
     # -- the heat-solver interface ---------------------------------------------------
     @property
+    def basis(self):
+        """scikit-fem's ``Basis`` on :attr:`mesh` (made again on first access: the set-up's
+        one is dropped, see the class notes)."""
+        if self._basis is None:
+            from skfem import Basis
+
+            self._basis = Basis(self.mesh, self._element, mapping=self._mapping)
+        return self._basis
+
+    @property
     def n_cells(self) -> int:
         return self.container.n_elements
 
@@ -343,7 +383,7 @@ class FEHeatSolver(HeatSolver):
         return self.mass_rows
 
     def summary_info(self) -> dict:
-        return {"fe": {"order": self.order, "n_dofs": int(self.basis.N)}}
+        return {"fe": {"order": self.order, "n_dofs": int(self._n_dofs)}}
 
     def frame_mesh(self, u, W, alpha):
         """The mesh as a :class:`meshio.Mesh`: ``tetra`` (P1) or ``tetra10`` (P2, VTK node
@@ -354,7 +394,7 @@ class FEHeatSolver(HeatSolver):
             points, cells = self.container.p, [("tetra", self.container.t)]
         else:
             points = self.mesh.doflocs.T
-            cells = [("tetra10", self.basis.element_dofs.T)]
+            cells = [("tetra10", self._dofs.T)]
         return meshio.Mesh(np.asarray(points, dtype=np.float64), cells,
                            point_data={"temperature": np.asarray(u, dtype=np.float64)},
                            cell_data={"W": [np.asarray(W, dtype=np.float64)],
@@ -399,7 +439,7 @@ class FEHeatSolver(HeatSolver):
             if len(new):
                 np.add.at(self._ice_in_elem, self.particle_elem[new], 1.0)
                 if len(self._empty):
-                    self._w_empty += np.asarray(self._QT_empty[new].sum(axis=0)).ravel()
+                    _add_major_product(self._QT_empty, new, None, self._w_empty)
         self._ice_prev = is_ice.copy()
         np.divide(self._ice_in_elem, np.maximum(self._count, 1), out=self.W)
         if len(self._empty):
@@ -419,15 +459,16 @@ class FEHeatSolver(HeatSolver):
         """Interior/Dirichlet blocks of ``K_alpha = B @ alpha``, updated where alpha changed."""
         a = self.alpha
         if self._since_refresh >= self._REFRESH or not np.isfinite(self._alpha_used[0]):
-            self._Ka_II[:] = self._B_II @ a
-            self._Ka_ID[:] = self._B_ID @ a
+            self._Ka_II[:] = self._B_II_csc @ a
+            self._Ka_ID[:] = self._B_ID_csc @ a
             self._since_refresh = 0
         else:
             d = a - self._alpha_used
             ch = np.flatnonzero(d)
             if len(ch):
-                self._Ka_II += self._B_II_csc[:, ch] @ d[ch]
-                self._Ka_ID += self._B_ID_csc[:, ch] @ d[ch]
+                dch = d[ch]
+                _add_major_product(self._B_II_csc, ch, dch, self._Ka_II)
+                _add_major_product(self._B_ID_csc, ch, dch, self._Ka_ID)
         self._alpha_used[:] = a
         self._since_refresh += 1
 
@@ -541,13 +582,13 @@ class FEHeatSolver(HeatSolver):
         idx = np.asarray(idx, dtype=np.int64)
         e = self.particle_elem[idx]
         X = self._X[:, idx, None]
-        invDF = self.basis.mapping.invDF(X, tind=e)           # (3, 3, n, 1)
+        invDF = self._mapping.invDF(X, tind=e)                # (3, 3, n, 1)
         g = np.zeros((3, len(idx)))
         # sum_k grad phi_k = 0: differences to the first node make a constant field's
         # gradient exactly 0 (an element with all its nodes on a Dirichlet wall)
         u0 = self.u[self._dofs[0, e]]
-        for k in range(1, self.basis.Nbfun):
-            dphi = self.basis.elem.lbasis(X, k)[1]            # (3, n, 1)
+        for k in range(1, self._dofs.shape[0]):
+            dphi = self._element.lbasis(X, k)[1]              # (3, n, 1)
             g += np.einsum("ijk,ik->jk", invDF[..., 0], dphi[..., 0]) \
                 * (self.u[self._dofs[k, e]] - u0)
         return g.T
