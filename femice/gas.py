@@ -102,31 +102,15 @@ from dataclasses import dataclass
 
 import numpy as np
 import scipy.sparse as sp
-from scipy.spatial import cKDTree
 
 from .bubble_growth import BubbleGrowth
 from .bubbles import BUBBLE, CLEAR, CLOUDY, WATER_STATE, Bubbles
+from .particles import neighbour_graph  # noqa: F401  (the model's graph; re-exported)
 from .scene import air_solubility
 
 __all__ = ["neighbour_graph", "PhysicalGas", "GasState", "tube_radius", "TUBE", "EGG"]
 
 TUBE, EGG = 1, 2
-
-
-def neighbour_graph(x: np.ndarray, radius: float):
-    """Neighbour lists within ``radius`` (CSR, no self pairs), built once.
-
-    Returns
-    -------
-    indptr : (n + 1,) int64
-    indices : (nnz,) int32
-    distance : (nnz,) float [m]
-    """
-    tree = cKDTree(x)
-    D = tree.sparse_distance_matrix(tree, radius, output_type="coo_matrix").tocsr()
-    D.setdiag(0.0)
-    D.eliminate_zeros()
-    return D.indptr.astype(np.int64), D.indices.astype(np.int32, copy=False), D.data
 
 
 def _rows(indptr, idx):
