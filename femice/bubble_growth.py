@@ -119,13 +119,18 @@ class Fronts:
         """
         out = np.empty(len(x), dtype=np.int64)
         active = np.flatnonzero(np.asarray(self.open, bool) & (np.asarray(self.until) > t - 1e-12))
+        reach = np.hypot(join, np.maximum(back, ahead))
         near = [[] for _ in range(len(x))]
         if len(active):   # the tips as they stand at the start of the step
-            tips = np.asarray(self.tip)[active]
-            near = cKDTree(tips).query_ball_point(x, np.hypot(join, np.maximum(back, ahead)))
-        fresh: list[int] = []
+            near = cKDTree(np.asarray(self.tip)[active]).query_ball_point(x, reach)
+        fresh: list[int] = []      # bubbles started in this step (their own tree every 256)
+        tree, indexed = None, 0
         for k in range(len(x)):
-            cand = fresh + active[near[k]].tolist()
+            if len(fresh) - indexed >= 256:
+                tree, indexed = cKDTree(np.asarray([self.tip[c] for c in fresh])), len(fresh)
+            cand = fresh[indexed:] + active[near[k]].tolist()
+            if tree is not None:
+                cand += [fresh[c] for c in tree.query_ball_point(x[k], reach[k])]
             best = -1
             if cand:
                 e = x[k] - np.asarray([self.tip[c] for c in cand])
