@@ -27,6 +27,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.spatial import cKDTree
 
+from ._fltk_guard import prime_fltk_options
 from .errors import ContainerError
 from .container_files import (TAG_CODES, VOLUME_MESH_SUFFIXES, is_volume_mesh, load_bodies,
                               load_volume_mesh)
@@ -278,8 +279,10 @@ def _gmsh_session():
     Gmsh reads no configuration file (``~/.gmshrc``, ``~/.gmsh-options``:
     ``readConfigFiles=False``), and the options femice's meshes depend on are set
     explicitly (:data:`_GMSH_OPTIONS`).  The FLTK toolkit linked into Gmsh reads and
-    rewrites its preference files under ``$HOME/.fltk`` when Gmsh starts; ``HOME``
-    points to a temporary folder during ``gmsh.initialize`` and that folder is removed.
+    rewrites its preference files (``/etc/fltk`` and ``$HOME/.fltk``) at the first
+    ``gmsh.initialize`` of a process; ``HOME`` points to a temporary folder during
+    ``gmsh.initialize`` and that folder is removed, and the first start of a process runs
+    where ``/etc`` is read-only (:func:`femice._fltk_guard.prime_fltk_options`).
     In the main thread Ctrl-C interrupts meshing (SIGINT's default action while Gmsh
     runs); the previous SIGINT handler is restored afterwards.
     """
@@ -291,6 +294,7 @@ def _gmsh_session():
     tmp = tempfile.mkdtemp(prefix="femice-gmsh-home-")
     os.environ["HOME"] = tmp
     try:
+        prime_fltk_options()
         gmsh.initialize(readConfigFiles=False, run=False, interruptible=main)
     finally:
         if home is None:

@@ -76,6 +76,55 @@ def test_hostile_gmsh_config_changes_nothing_and_nothing_is_written(tmp_path):
     assert os.listdir(tmp1) == [] and os.listdir(tmp2) == []  # temporary files removed
 
 
+_FLTK_FILES = ("/etc/fltk", "/etc/fltk/fltk.org", "/etc/fltk/fltk.org/fltk.prefs")
+
+
+def _etc_fltk():
+    """Every path under /etc/fltk with its (mtime_ns, size); {} when there is none."""
+    seen = {}
+    for top, dirs, files in os.walk("/etc/fltk"):
+        for name in [""] + dirs + files:
+            path = os.path.join(top, name) if name else top
+            st = os.stat(path)
+            seen[path] = (st.st_mtime_ns, st.st_size)
+    return seen
+
+
+def _mount_namespace_allowed():
+    """Whether this process may make a private read-only bind mount (util-linux unshare)."""
+    try:
+        return subprocess.run(["unshare", "--mount", "sh", "-c",
+                               "mount --bind /etc /etc && mount -o remount,bind,ro /etc"],
+                              capture_output=True, timeout=30).returncode == 0
+    except (OSError, subprocess.TimeoutExpired):
+        return False
+
+
+def test_a_run_writes_nothing_outside_its_output_folder(tmp_path):
+    """HOME and TMPDIR stay empty; /etc/fltk is untouched, except as root without a mount
+    namespace, where FLTK's rewrite of its one preference file is all that changes."""
+    home, tmp, out = tmp_path / "home", tmp_path / "tmp", tmp_path / "out"
+    home.mkdir()
+    tmp.mkdir()
+    code = ("import sys, femice._fltk_guard as g\nfrom femice.cli import main\n"
+            "rc = main(['run', '-q', '--count', '600', '-o', sys.argv[1]])\n"
+            "print(rc, g.status)")
+    before = _etc_fltk()
+    time.sleep(0.02)  # a rewrite within the same clock tick would keep the mtime
+    p = subprocess.run([sys.executable, "-c", code, str(out)], capture_output=True, text=True,
+                       env=dict(os.environ, HOME=str(home), TMPDIR=str(tmp)), timeout=300)
+    assert p.returncode == 0, p.stderr[-2000:]
+    rc, status = p.stdout.strip().splitlines()[-1].split(" ", 1)
+    assert rc == "0" and (out / "summary.json").is_file()
+    assert os.listdir(home) == [] and os.listdir(tmp) == []
+    after = _etc_fltk()
+    changed = {k for k in before.keys() | after.keys() if before.get(k) != after.get(k)}
+    if os.geteuid() != 0 or _mount_namespace_allowed():
+        assert changed == set(), (status, changed)
+    else:  # root, and the kernel refuses a mount namespace: the documented remainder
+        assert changed <= set(_FLTK_FILES), (status, changed)
+
+
 def test_sigint_handler_is_restored_after_meshing():
     before = signal.getsignal(signal.SIGINT)
     mesh_container(femice.default_scene(), mesh_size=0.02)
