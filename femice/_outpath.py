@@ -175,6 +175,60 @@ def check_replaceable(folder, *, overwrite: bool, argument: str = "overwrite=Tru
     if not overwrite:
         raise OutputRefusedError(f"{folder}: output folder exists and is not empty (a femice "
                                  f"result; choose another, or replace it with {argument})")
+    stuck = _undeletable(folder)
+    if stuck is not None:
+        raise OutputRefusedError(f"{folder}: cannot be replaced: {stuck}; nothing was changed")
+
+
+_FS_IOC_GETFLAGS, _FS_IMMUTABLE_FL, _FS_APPEND_FL = 0x80086601, 0x10, 0x20
+
+
+def _locked_flag(path: Path) -> str | None:
+    """'immutable' or 'append-only' (``chattr +i`` / ``+a``, which bind root too), else None."""
+    import array
+    import fcntl
+
+    try:
+        fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | os.O_NOFOLLOW)
+    except OSError:
+        return None  # unreadable or a link: unlink and the access test below decide
+    try:
+        buf = array.array("l", [0])
+        fcntl.ioctl(fd, _FS_IOC_GETFLAGS, buf, True)
+    except OSError:
+        return None  # the file system keeps no such flags
+    finally:
+        os.close(fd)
+    flags = buf[0]
+    return "immutable" if flags & _FS_IMMUTABLE_FL else \
+        "append-only" if flags & _FS_APPEND_FL else None
+
+
+def _undeletable(folder: Path) -> str | None:
+    """What would stop replacing a result folder, as '<entry> <why>'; None if nothing.
+
+    Replacing renames ``folder`` in its parent and then removes every entry, so the
+    parent and every folder inside must be writable and searchable, and no entry (the
+    folder included) may be immutable or append-only.  Checked before a run simulates,
+    so that ``--force`` fails at once instead of after writing (``OUT.old-<pid>``).
+    """
+    if not os.access(folder.parent, os.W_OK | os.X_OK):
+        return f"its parent folder {folder.parent} is not writable"
+    unreadable: list[OSError] = []
+    for root, dirs, names in os.walk(folder, onerror=unreadable.append):
+        here = Path(root)
+        flag = _locked_flag(here)
+        if flag:
+            return f"{here} is {flag} (chattr -{flag[0]} {here})"
+        if not os.access(here, os.W_OK | os.X_OK):
+            return f"{here} is a folder without write permission (its entries cannot be removed)"
+        for name in names:
+            flag = _locked_flag(here / name)
+            if flag:
+                return f"{here / name} is {flag} (chattr -{flag[0]} {here / name})"
+    if unreadable:
+        return f"{unreadable[0].filename} cannot be read ({_why(unreadable[0])})"
+    return None
 
 
 def _foreign_files(folder: Path):

@@ -150,7 +150,14 @@ def _save_claimed(result, folder: Path) -> Path:
             old = folder.with_name(f"{folder.name}.old-{os.getpid()}")
             folder.rename(old)
             tmp.rename(folder)
-            _remove_result(old, folder)
+            try:
+                _remove_result(old, folder)
+            except OSError as e:  # check_replaceable found nothing stuck; it changed since
+                if isinstance(e, OutputError):
+                    raise
+                raise OutputError(f"{folder}: written, but the result it replaced could not be "
+                                  f"removed completely ({e.filename}: {_why(e)}); what is left "
+                                  f"of it is {old}") from None
         else:
             tmp.rename(folder)
     except OSError as e:

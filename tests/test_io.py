@@ -177,6 +177,75 @@ def test_cli_force_on_a_foreign_folder_exits_2_before_running(tmp_path):
     del t0
 
 
+def _chattr(flag, path):
+    return subprocess.run(["chattr", flag, str(path)], capture_output=True).returncode == 0
+
+
+@pytest.fixture()
+def immutable_entry(small, tmp_path):
+    """A femice result whose frames/ holds a file with ``chattr +i`` (root cannot delete it)."""
+    out = small.save(tmp_path / "OUT")
+    victim = sorted((out / "frames").iterdir())[0]
+    try:
+        ok = _chattr("+i", victim)
+    except OSError:
+        ok = False
+    if not ok:
+        pytest.skip("chattr +i is not available on this file system")
+    yield out, victim
+    for p in tmp_path.rglob(victim.name):  # wherever a failing run moved it
+        _chattr("-i", p)
+
+
+def _tree(top):
+    return sorted((str(p), p.stat().st_mtime_ns) for p in top.rglob("*"))
+
+
+def test_force_onto_an_undeletable_entry_is_refused_before_anything_changes(small, tmp_path,
+                                                                              immutable_entry):
+    out, victim = immutable_entry
+    before = _tree(tmp_path)
+    with pytest.raises(OutputRefusedError) as e:
+        small.save(out, overwrite=True)
+    msg = str(e.value)
+    assert str(victim) in msg and "immutable" in msg and "\n" not in msg
+    assert _tree(tmp_path) == before  # no OUT.partial-*, no OUT.old-*, OUT as it was
+
+
+def test_cli_force_onto_an_undeletable_entry_exits_2_before_simulating(immutable_entry):
+    out, victim = immutable_entry
+    before = _tree(out.parent)
+    r = subprocess.run([sys.executable, "-m", "femice", "run", "--count", "1500", "-o", str(out),
+                        "--force"], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 2, r.stderr
+    assert victim.name in r.stderr and "Traceback" not in r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1 and "frozen" not in r.stderr
+    assert _tree(out.parent) == before
+
+
+def test_force_onto_a_folder_without_write_permission_is_refused(small, tmp_path, monkeypatch):
+    """A sub-folder whose entries cannot be removed (root ignores permission bits, so
+    for root the kernel's answer is simulated)."""
+    out = small.save(tmp_path / "OUT")
+    frames = out / "frames"
+    frames.chmod(0o555)
+    try:
+        if os.geteuid() == 0:
+            real_access = os.access
+            monkeypatch.setattr(os, "access", lambda p, mode, **kw: False
+                                if Path(p) == frames and mode & os.W_OK else
+                                real_access(p, mode, **kw))
+        before = _tree(tmp_path)
+        with pytest.raises(OutputRefusedError, match="frames.*without write permission"):
+            small.save(out, overwrite=True)
+        assert _tree(tmp_path) == before
+    finally:
+        frames.chmod(0o755)
+    monkeypatch.undo()
+    small.save(out, overwrite=True)  # once it can be removed, it is replaced
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["OUT"]
+
+
 # --------------------------------------------------------------------------- #
 # concurrent runs, stale leftovers
 # --------------------------------------------------------------------------- #
