@@ -132,6 +132,43 @@ def test_without_mitsuba_one_line_install_hint(folder, tmp_path, monkeypatch, ca
 mi = pytest.importorskip("mitsuba")
 
 
+def test_extinction_uses_the_fields_own_radius_per_voxel(data):
+    """A field whose cloud has two micro-bubble radii (a and 2a at one gas fraction)
+    hands Mitsuba twice the extinction where the bubbles are smaller, and sigma = 3 phi
+    Q / (4 a) in each; where the field has no radius the scene's cloud radius is used."""
+    real = data.field_arrays
+    lo, hi = data.bounds
+    f = {"origin": real["origin"], "spacing": real["spacing"]}
+    shape = real["density"].shape
+    centres = f["origin"] + f["spacing"] * np.argwhere(np.ones(shape, bool))
+    r = np.linalg.norm(centres - data.centre, axis=1).reshape(shape)
+    x = centres[:, 0].reshape(shape)
+    phi, a = 0.05, 40e-6
+    f["density"] = np.where(r < 0.6 * RADIUS, phi, 0.0)
+    f["micro_radius"] = np.where(f["density"] > 0, np.where(x < data.centre[0], a, 2 * a), 0.0)
+    fake = ResultData(data.folder)
+    fake.field_arrays = f  # the cached property, replaced
+    mi.set_variant(photo.pick_variant())
+    kw = dict(size=SIZE, ior=studio.ICE_IOR, q_ext=2.0, albedo=1.0, g=0.8, environment=None,
+              max_depth=4)
+    scene = studio.build_scene(mi, fake, radius=None, **kw)
+    grid = np.asarray(mi.traverse(scene)["ice.interior_medium.sigma_t.data"])[..., 0]
+    sigma, box_lo, box_size = studio.extinction_grid(fake)
+    assert np.allclose(grid, sigma.transpose(2, 1, 0), rtol=1e-6)  # the grid Mitsuba got
+    xs = box_lo[0] + box_size[0] * (np.arange(sigma.shape[0]) + 0.5) / sigma.shape[0]
+    small = sigma[xs < data.centre[0] - f["spacing"]]
+    large = sigma[xs > data.centre[0] + f["spacing"]]
+    assert small.max() == pytest.approx(3 * phi * 2.0 / (4 * a), rel=1e-6)
+    assert large.max() == pytest.approx(3 * phi * 2.0 / (4 * 2 * a), rel=1e-6)
+    assert small.max() / large.max() == pytest.approx(2.0, rel=1e-9)
+    # no radius in the field: the scene's bubbles.cloud_radius; an option: one radius
+    f["micro_radius"] = np.zeros(shape)
+    fallback, _, _ = studio.extinction_grid(fake)
+    assert fallback.max() == pytest.approx(3 * phi * 2 / (4 * data.cloud_radius), rel=1e-6)
+    one, _, _ = studio.extinction_grid(fake, radius=1e-4)
+    assert one.max() == pytest.approx(3 * phi * 2 / (4 * 1e-4), rel=1e-6)
+
+
 def test_variant_is_one_that_renders():
     from femice.render import views
 

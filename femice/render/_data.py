@@ -18,7 +18,7 @@ import numpy as np
 
 from ..bubbles import BUBBLE, CLEAR, CLOUDY, WATER_STATE
 from ..errors import OutputError
-from ..export import check_result_folder, ice_surface, load_bubbles, load_field, read_pvd
+from ..export import check_result_folder, ice_surface, load_bubbles, read_pvd
 
 __all__ = ["ResultData", "result_data"]
 
@@ -82,8 +82,29 @@ class ResultData:
 
     @functools.cached_property
     def field_arrays(self) -> dict:
-        """``density`` (nx, ny, nz), ``origin`` (3,) voxel-centre [m], ``spacing`` [m]."""
-        return load_field(self.folder)
+        """``density`` (nx, ny, nz), ``micro_radius`` (nx, ny, nz) [m] (0 where the field
+        has none), ``origin`` (3,) voxel-centre [m], ``spacing`` [m]."""
+        from ..io import ResultFolder
+
+        f = ResultFolder(self.folder).field()
+        a = np.asarray(f.micro_radius, float)
+        return {"density": np.asarray(f.density, float), "origin": np.asarray(f.origin, float),
+                "spacing": float(f.spacing),
+                "micro_radius": np.where(np.isfinite(a) & (a > 0), a, 0.0)}
+
+    @property
+    def cloud_radius(self) -> float:
+        """``bubbles.cloud_radius`` of the scene [m]: the micro-bubble radius of the cloud."""
+        import tomllib
+
+        from ..scene import BubbleSpec
+
+        p = self.folder / "scene.toml"
+        try:
+            table = tomllib.loads(p.read_text()).get("bubbles", {})
+        except (OSError, ValueError) as e:
+            raise OutputError(f"{p}: cannot read ({e})") from None
+        return float(table.get("cloud_radius", BubbleSpec().cloud_radius))
 
     @functools.cached_property
     def surface(self):

@@ -181,8 +181,8 @@ def add_cli(subparsers, run_parser=None):
     ph.add_argument("--environment", metavar="FILE.exr|hdr",
                     help="HDR environment map (lat-long, z up) instead of the studio")
     ph.add_argument("--bubble-radius", type=float, metavar="M",
-                    help=f"micro-bubble radius of the cloudy core [m] (default "
-                         f"{_photo.BUBBLE_RADIUS:g})")
+                    help="one micro-bubble radius for the whole cloudy core [m] (default: "
+                         "the field's radius per voxel, else bubbles.cloud_radius)")
     ph.add_argument("--q-ext", type=float, help=f"extinction efficiency (default {_photo.Q_EXT:g})")
     ph.add_argument("--albedo", type=float,
                     help=f"single-scattering albedo (default {_photo.ALBEDO:g})")

@@ -31,7 +31,7 @@ from ..errors import OutputError
 from . import _common as c
 from . import studio
 from ._data import result_data
-from .studio import ALBEDO, BUBBLE_RADIUS, HG_G, ICE_IOR, Q_EXT, extinction_coefficient
+from .studio import ALBEDO, HG_G, ICE_IOR, Q_EXT, extinction_coefficient
 
 __all__ = ["render_photo", "Photo", "pick_variant", "tone_map",
            "mitsuba_available", "PHOTO_FORMATS", "INSTALL_HINT"]
@@ -215,7 +215,7 @@ def _passes(spp: int, pixels: int) -> list[int]:
 
 
 def render_photo(folder, path=None, *, size=(640, 480), spp=64, seconds=None, seed=0,
-                 environment=None, bubble_radius=BUBBLE_RADIUS, q_ext=Q_EXT, albedo=ALBEDO,
+                 environment=None, bubble_radius=None, q_ext=Q_EXT, albedo=ALBEDO,
                  g=HG_G, ior=ICE_IOR, clear_below=None, max_depth=64, exposure=1.0, exr=False,
                  variant=None,
                  progress=None, _data=None) -> Photo:
@@ -239,8 +239,10 @@ def render_photo(folder, path=None, *, size=(640, 480), spp=64, seconds=None, se
         Seed of the first pass (pass k uses ``seed + k``).
     environment : path, optional
         An HDR environment map (lat-long .exr or .hdr, z up) instead of the studio.
-    bubble_radius : float
-        Micro-bubble radius a of the cloudy core [m] (default 50 um).
+    bubble_radius : float, optional
+        One micro-bubble radius a for the whole cloudy core [m].  Default: the field's
+        own radius per voxel (``micro_radius``), and the scene's ``bubbles.cloud_radius``
+        where the field has none.
     q_ext : float
         Extinction efficiency of a micro-bubble (default 2, the large-sphere limit).
     albedo : float
@@ -284,7 +286,8 @@ def render_photo(folder, path=None, *, size=(640, 480), spp=64, seconds=None, se
                            ("seconds", seconds, seconds is None or seconds > 0)):
         if not ok:
             raise OutputError(f"photo: bad {key} {value!r}")
-    extinction_coefficient(1.0, bubble_radius, q_ext)  # checks the radius
+    if bubble_radius is not None:
+        extinction_coefficient(1.0, bubble_radius, q_ext)  # checks the radius
     data = result_data(folder, _data)
     t0 = time.perf_counter()
     chosen = pick_variant(variant)

@@ -9,9 +9,10 @@ What is in the scene (all lengths in metres, as the result folder has them):
   result) merged into one mesh, each an air-in-ice interface (index 1.0 inside,
   the ice outside; the ice's medium is their exterior);
 * the cloudy core: a heterogeneous medium inside the ice, from the dissolved-air
-  field.  The field is a gas volume fraction :math:`\phi`; read as micro-bubbles of
-  one radius :math:`a`, their number density is :math:`n = \phi / (4/3 \pi a^3)`,
-  and the extinction coefficient is
+  field.  The field is a gas volume fraction :math:`\phi` and a micro-bubble radius
+  :math:`a` per voxel; read as spheres of radius :math:`a`, their number density is
+  :math:`n = \phi / (4/3 \pi a^3)`, each meets light with the cross-section
+  :math:`Q_{ext} \pi a^2`, and the extinction coefficient is
 
   .. math::  \sigma_t = n \, Q_{ext} \, \pi a^2 = \frac{3 \phi Q_{ext}}{4 a}
 
@@ -21,10 +22,15 @@ What is in the scene (all lengths in metres, as the result folder has them):
   ~0.01-0.1 /m in the visible, Warren and Brandt 2008, against the hundreds per
   metre of extinction here) and scatter forward, Henyey-Greenstein
   :math:`g \approx 0.8` (Mullen and Warren 1988, J. Geophys. Res. 93, 8403: g =
-  0.75-0.85 for bubbles in lake ice).  The micro-bubble radius is an option
-  (default 100 um): the bubbles that make ice milky are too small to be seen one
-  by one, tens to hundreds of micrometres across (Carte 1961, Proc. Phys. Soc.
-  77, 757; Bari and Hallett 1974, J. Glaciol. 13, 489).  Voxels below the scene's
+  0.75-0.85 for bubbles in lake ice).  The radius is the field's own
+  (``micro_radius``: the gas-weighted mean of the particles' micro-bubbles); where
+  the field has none, the scene's ``bubbles.cloud_radius`` (73 um: the bubbles that
+  make ice milky are too small to be seen one by one, tens to hundreds of
+  micrometres across; Carte 1961, Proc. Phys. Soc. 77, 757; Bari and Hallett 1974,
+  J. Glaciol. 13, 489); an option sets one radius for all.  With :math:`Q_{ext} = 2`
+  the coefficient is :math:`3 \phi / (2 a)`; the issue's
+  :math:`3 \phi Q_{ext} / (2 a)` multiplies by :math:`Q_{ext}` once more (twice too
+  large).  Voxels below the scene's
   ``air.clear_threshold`` are clear ice (the gas fraction below which femice calls
   ice clear);
 * a studio: a dim environment that carries the lights itself, a large soft key,
@@ -52,12 +58,12 @@ import numpy as np
 from ..errors import OutputError
 from . import _common as c
 
-__all__ = ["extinction_coefficient", "ice_mesh", "bubble_mesh", "medium_grid", "build_scene",
-           "ICE_IOR", "BUBBLE_RADIUS", "Q_EXT", "ALBEDO", "HG_G"]
+__all__ = ["extinction_coefficient", "ice_mesh", "bubble_mesh", "medium_grid", "extinction_grid",
+           "build_scene",
+           "ICE_IOR", "Q_EXT", "ALBEDO", "HG_G"]
 
 ICE_IOR = 1.309          # ice at 589 nm (Warren and Brandt 2008)
 AIR_IOR = 1.000277       # air at 589 nm, 15 C
-BUBBLE_RADIUS = 100e-6   # m, micro-bubbles of milky ice (Carte 1961; Bari and Hallett 1974)
 Q_EXT = 2.0              # extinction efficiency, large-sphere limit (van de Hulst 1957)
 ALBEDO = 1.0             # single-scattering albedo of air bubbles in ice
 HG_G = 0.8               # Henyey-Greenstein asymmetry (Mullen and Warren 1988)
@@ -141,6 +147,41 @@ def medium_grid(data, clear_below=None):
         voxels; the box spans the voxels' full extent (half a voxel beyond the first
         and last centres) [m].
     """
+    got = _cropped(data, clear_below)
+    return None if got is None else got[0]
+
+
+def extinction_grid(data, *, q_ext=Q_EXT, radius=None, clear_below=None):
+    r"""The extinction coefficient [1/m] on the cropped grid of :func:`medium_grid`.
+
+    :math:`\sigma_t = 3 \phi Q_{ext} / (4 a)` per voxel, with the field's own
+    micro-bubble radius :math:`a` (``micro_radius``, the gas-weighted mean radius of
+    the particles' micro-bubbles; :meth:`femice.airfield.AirField.scattering`); where
+    the field has no radius (0, e.g. a folder written before femice stored it), the
+    scene's ``bubbles.cloud_radius``.  ``radius`` given: that one radius everywhere.
+
+    Returns
+    -------
+    None, or (sigma (nx, ny, nz) float, box_lo (3,), box_size (3,))
+    """
+    got = _cropped(data, clear_below)
+    if got is None:
+        return None
+    (phi, box_lo, box_size), a = got
+    fallback = data.cloud_radius if radius is None else float(radius)
+    extinction_coefficient(1.0, fallback, q_ext)  # checks the radius
+    if radius is not None:
+        a = np.full_like(phi, fallback)
+    a = np.where(a > 0, a, fallback)
+    from ..airfield import AirField
+
+    sigma = AirField(density=phi, origin=box_lo, spacing=0.0, radius=0.0,
+                     micro_radius=a).scattering(q_ext)
+    return sigma, box_lo, box_size
+
+
+def _cropped(data, clear_below=None):
+    """((gas fraction, box_lo, box_size), micro_radius) cropped alike, or None."""
     f = data.field_arrays
     dens = np.where(np.isfinite(f["density"]), f["density"], 0.0).clip(min=0.0)
     limit = data.clear_threshold if clear_below is None else float(clear_below)
@@ -157,9 +198,11 @@ def medium_grid(data, clear_below=None):
         return None
     lo = np.maximum(nz.min(axis=0) - 1, 0)
     hi = np.minimum(nz.max(axis=0) + 2, dens.shape)
-    grid = dens[lo[0]:hi[0], lo[1]:hi[1], lo[2]:hi[2]]
+    box = (slice(lo[0], hi[0]), slice(lo[1], hi[1]), slice(lo[2], hi[2]))
+    grid = dens[box]
     box_lo = f["origin"] + f["spacing"] * (lo - 0.5)
-    return grid, box_lo, f["spacing"] * np.asarray(grid.shape, float)
+    a = f.get("micro_radius", np.zeros_like(dens))[box]
+    return (grid, box_lo, f["spacing"] * np.asarray(grid.shape, float)), np.where(grid > 0, a, 0.0)
 
 
 def _inside(data, points) -> np.ndarray:
@@ -258,11 +301,11 @@ def build_scene(mi, data, *, size, ior, radius, q_ext, albedo, g, environment, m
                  "reflectance": {"type": "rgb", "value": [FLOOR_ALBEDO] * 3}}}
     # the ice, its medium and its bubbles
     medium = None
-    grid = medium_grid(data, clear_below)
+    grid = extinction_grid(data, q_ext=q_ext, radius=radius, clear_below=clear_below)
     if grid is not None:
-        phi, box_lo, box_size = grid
-        dx = float(box_size[0] / phi.shape[0])
-        sigma = np.minimum(extinction_coefficient(phi, radius, q_ext), MAX_VOXEL_DEPTH / dx)
+        sigma, box_lo, box_size = grid
+        dx = float(box_size[0] / sigma.shape[0])
+        sigma = np.minimum(sigma, MAX_VOXEL_DEPTH / dx)
         medium = mi.load_dict({
             "type": "heterogeneous", "has_spectral_extinction": False, "sample_emitters": False,
             "albedo": float(albedo), "scale": 1.0,
