@@ -151,10 +151,15 @@ def test_extinction_uses_the_fields_own_radius_per_voxel(data):
     mi.set_variant(photo.pick_variant())
     kw = dict(size=SIZE, ior=studio.ICE_IOR, q_ext=2.0, albedo=1.0, g=0.8, environment=None,
               max_depth=4)
-    scene = studio.build_scene(mi, fake, radius=None, **kw)
-    grid = np.asarray(mi.traverse(scene)["ice.interior_medium.sigma_t.data"])[..., 0]
+    def handed(**more):
+        scene = studio.build_scene(mi, fake, radius=None, **kw, **more)
+        return np.asarray(mi.traverse(scene)["ice.interior_medium.sigma_t.data"])[..., 0]
+
     sigma, box_lo, box_size = studio.extinction_grid(fake)
+    grid = handed(similarity=False)
     assert np.allclose(grid, sigma.transpose(2, 1, 0), rtol=1e-6)  # the grid Mitsuba got
+    # the similarity relation: isotropic scattering at sigma (1 - g)
+    assert np.allclose(handed(similarity=True), (1 - 0.8) * grid, rtol=1e-6)
     xs = box_lo[0] + box_size[0] * (np.arange(sigma.shape[0]) + 0.5) / sigma.shape[0]
     small = sigma[xs < data.centre[0] - f["spacing"]]
     large = sigma[xs > data.centre[0] + f["spacing"]]

@@ -62,8 +62,11 @@ def output_plan(output, views) -> tuple[str, str | None]:
 
 def _photo_kwargs(args) -> dict:
     kw = {k: getattr(args, k) for k in ("spp", "seconds", "seed", "environment",
-                                        "bubble_radius", "q_ext", "albedo", "g", "variant")}
+                                        "bubble_radius", "q_ext", "albedo", "g", "variant",
+                                        "clear_below")}
     kw = {k: v for k, v in kw.items() if v is not None}
+    if args.no_similarity:
+        kw["similarity"] = False
     if args.size:
         kw["size"] = args.size
     if not args.quiet:
@@ -174,7 +177,8 @@ def add_cli(subparsers, run_parser=None):
     p.add_argument("--no-gif", action="store_true", help="no progression.gif")
     p.add_argument("-q", "--quiet", action="store_true", help="print nothing")
     ph = p.add_argument_group("photo (Mitsuba 3)")
-    ph.add_argument("--spp", type=int, help="samples per pixel (default 64)")
+    ph.add_argument("--spp", type=int, help=f"samples per pixel (default {_photo.DEFAULT_SPP}; "
+                                            f"{_photo.HIGH_SPP} for a high-quality picture)")
     ph.add_argument("--seconds", type=float,
                     help="time budget [s]: take samples until it is spent (overrides --spp)")
     ph.add_argument("--seed", type=int, help="random seed (default 0)")
@@ -188,6 +192,12 @@ def add_cli(subparsers, run_parser=None):
                     help=f"single-scattering albedo (default {_photo.ALBEDO:g})")
     ph.add_argument("--g", type=float,
                     help=f"Henyey-Greenstein asymmetry (default {_photo.HG_G:g})")
+    ph.add_argument("--clear-below", type=float, metavar="PHI",
+                    help="gas fraction below which the field is clear ice (default: the "
+                         "scene's air.clear_threshold; 1 shows the bubbles without the cloud)")
+    ph.add_argument("--no-similarity", action="store_true",
+                    help="scatter in the cloud with the phase function g itself, not by the "
+                         "similarity relation (slower, noisier)")
     ph.add_argument("--variant", help="Mitsuba variant (default: llvm_ad_rgb where it works, "
                                       "else scalar_rgb)")
     p.set_defaults(func=_cmd_render)

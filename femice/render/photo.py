@@ -40,6 +40,8 @@ __all__ = ["render_photo", "Photo", "pick_variant", "tone_map",
 PHOTO_FORMATS = {**c.RASTER_FORMATS, ".exr": "EXR"}
 INSTALL_HINT = "the photo view needs Mitsuba 3: pip install 'femice[photo]' (or pip install mitsuba)"
 
+DEFAULT_SPP = 32         # samples per pixel by default: <= 60 s at 640x480 on 2 cores
+HIGH_SPP = 256           # the high-quality setting of the README's time table
 PASS_LANES = 2 ** 22     # samples per pass at most (pixels x spp): bounds the LLVM memory
 VARIANTS = ("llvm_ad_rgb", "scalar_rgb")
 
@@ -214,10 +216,10 @@ def _passes(spp: int, pixels: int) -> list[int]:
     return [per] * n + ([rest] if rest else [])
 
 
-def render_photo(folder, path=None, *, size=(640, 480), spp=64, seconds=None, seed=0,
+def render_photo(folder, path=None, *, size=(640, 480), spp=DEFAULT_SPP, seconds=None, seed=0,
                  environment=None, bubble_radius=None, q_ext=Q_EXT, albedo=ALBEDO,
                  g=HG_G, ior=ICE_IOR, clear_below=None, max_depth=64, exposure=1.0, exr=False,
-                 variant=None,
+                 variant=None, similarity=True,
                  progress=None, _data=None) -> Photo:
     """Path-trace the ice with Mitsuba 3: refractive shell, air bubbles, milky core.
 
@@ -231,7 +233,8 @@ def render_photo(folder, path=None, *, size=(640, 480), spp=64, seconds=None, se
     size : (int, int)
         Width and height in pixels.
     spp : int
-        Samples per pixel (ignored when ``seconds`` is given).
+        Samples per pixel (ignored when ``seconds`` is given); :data:`DEFAULT_SPP`,
+        :data:`HIGH_SPP` for a high-quality picture.
     seconds : float, optional
         Time budget [s]: passes are taken until the next one would not fit (at
         least one); the sample count it reached is reported.
@@ -249,6 +252,10 @@ def render_photo(folder, path=None, *, size=(640, 480), spp=64, seconds=None, se
         Single-scattering albedo of the cloudy core (default 1).
     g : float
         Henyey-Greenstein asymmetry of the cloudy core (default 0.8).
+    similarity : bool
+        Render the cloud with the similarity relation (isotropic scattering at
+        ``sigma (1 - g)``, :func:`femice.render.studio.build_scene`); False: the
+        forward phase function ``g`` itself (slower and noisier at equal samples).
     ior : float
         Refractive index of the ice (default 1.309).
     clear_below : float, optional
@@ -294,7 +301,7 @@ def render_photo(folder, path=None, *, size=(640, 480), spp=64, seconds=None, se
     mi.set_variant(chosen)
     scene = studio.build_scene(mi, data, size=size, ior=ior, radius=bubble_radius, q_ext=q_ext,
                    albedo=albedo, g=g, environment=environment, max_depth=max_depth,
-                   clear_below=clear_below)
+                   clear_below=clear_below, similarity=similarity)
     pixels = size[0] * size[1]
     if seconds is None:
         plan = _passes(spp, pixels)
