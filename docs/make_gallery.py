@@ -2,7 +2,7 @@
 raster views, and a Mitsuba ``photo`` of the chosen ones, into docs/images/.
 
     python docs/make_gallery.py [--count N] [--samples NAME ...] [--photo NAME ...]
-                                [--spp N] [--size WxH] [--keep DIR]
+                                [--clear-photo NAME ...] [--spp N] [--size WxH] [--keep DIR]
 
 Each picture is made by the project's own functions (``femice.run`` on
 ``meshes/NAME.toml`` with ``particles.count`` replaced, then
@@ -26,6 +26,9 @@ HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
 SAMPLES = ("sphere_mould", "egg", "whisky_glass", "tray_cell", "star_mould", "heart_mould")
 PHOTOS = ("sphere_mould", "egg", "tray_cell")
+#: photos also rendered with the cloud made clear (``clear_below = inf``): the bubbles
+#: inside it, which the milky core hides
+CLEAR_PHOTOS = ("sphere_mould",)
 RASTER = {"beauty": ".jpg", "diagnostic": ".jpg", "progression": ".png"}
 
 
@@ -49,14 +52,20 @@ def _shrink(src: Path, dst: Path, width: int):
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--count", type=int, default=30000, help="particles per sample (30000)")
-    ap.add_argument("--samples", nargs="+", default=list(SAMPLES), help="raster views of these")
+    ap.add_argument("--samples", nargs="*", default=list(SAMPLES), help="raster views of these")
     ap.add_argument("--photo", nargs="*", default=list(PHOTOS), help="photo of these")
-    ap.add_argument("--spp", type=int, default=64, help="photo samples per pixel (64)")
+    ap.add_argument("--clear-photo", nargs="*", default=list(CLEAR_PHOTOS),
+                    help="also a photo of these with the cloud made clear")
+    ap.add_argument("--spp", type=int, default=None,
+                    help="photo samples per pixel (default: the photo view's default)")
     ap.add_argument("--size", default="640x480", help="photo size (640x480)")
     ap.add_argument("--keep", help="keep the result folders under this folder")
     args = ap.parse_args(argv)
     import femice
     from femice.render import render_all, render_photo
+    from femice.render.photo import DEFAULT_SPP
+
+    spp = args.spp or DEFAULT_SPP
 
     out = HERE / "images"
     out.mkdir(exist_ok=True)
@@ -65,7 +74,7 @@ def main(argv=None):
     size = tuple(int(v) for v in args.size.lower().split("x"))
     with tempfile.TemporaryDirectory() as tmp:
         base = Path(args.keep) if args.keep else Path(tmp)
-        for name in dict.fromkeys(args.samples + args.photo):
+        for name in dict.fromkeys(args.samples + args.photo + args.clear_photo):
             t0 = time.perf_counter()
             result = femice.run(_scene(name, args.count))
             folder = result.save(base / name, overwrite=True)
@@ -82,9 +91,14 @@ def main(argv=None):
                     _shrink(f, out / f"{name}_{f.stem}{RASTER[f.stem]}",
                             width=1280 if f.stem == "progression" else 800)
             if name in args.photo:
-                ph = render_photo(folder, out / f"{name}_photo.jpg", size=size, spp=args.spp)
+                ph = render_photo(folder, out / f"{name}_photo.jpg", size=size, spp=spp)
                 entry["photo"] = {"size": list(size), "spp": ph.spp, "variant": ph.variant,
                                   "seconds": round(ph.seconds, 1), "repaired": ph.repaired}
+            if name in args.clear_photo:
+                ph = render_photo(folder, out / f"{name}_photo_clear.jpg", size=size, spp=spp,
+                                  clear_below=float("inf"))
+                entry["photo_clear"] = {"size": list(size), "spp": ph.spp, "variant": ph.variant,
+                                        "clear_below": "inf", "seconds": round(ph.seconds, 1)}
             entry["machine"] = f"{platform.machine()}, {__import__('os').cpu_count()} cores " \
                                "(shared with other jobs)"
             record[name] = entry

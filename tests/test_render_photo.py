@@ -212,6 +212,47 @@ def test_milky_core_scatters_light_to_the_camera(data):
     assert milky[:4, :4].mean() == pytest.approx(clear[:4, :4].mean(), rel=0.25)
 
 
+def _blocks(img, k=4):
+    h, w = img.shape[0] // k * k, img.shape[1] // k * k
+    return img[:h, :w].reshape(h // k, k, w // k, k, -1).mean(axis=(1, 3))
+
+
+def test_bubbles_show_in_clear_ice_above_the_noise(data):
+    """With the cloud made clear, the bubbles change the picture of the ice far more than
+    another seed does (4x4-pixel blocks: the refraction and total reflection at the
+    air-in-ice interfaces, not noise).  The fixture's 45 bubbles are about a pixel
+    across at this size, so they are drawn 4x larger (same centres and orientations)."""
+    kw = dict(size=(96, 72), spp=16, clear_below=float("inf"))
+    big, without = ResultData(data.folder), ResultData(data.folder)
+    big.bubble_arrays = dict(data.bubble_arrays, axes=4 * data.bubble_arrays["axes"])
+    without.bubble_arrays = {k: v[:0] for k, v in data.bubble_arrays.items()}
+    a = photo.render_photo(data.folder, None, seed=0, _data=big, **kw).image
+    b = photo.render_photo(data.folder, None, seed=1, _data=big, **kw).image
+    c = photo.render_photo(data.folder, None, seed=0, _data=without, **kw).image
+    ice = (slice(72 // 4, 3 * 72 // 4), slice(96 // 4, 3 * 96 // 4))
+    A, B, C = (_blocks(x[ice]) for x in (a, b, c))
+    noise, bubbles = np.abs(A - B).mean(), np.abs(A - C).mean()
+    assert bubbles > 3 * noise, (bubbles, noise)
+
+
+def test_cli_photo_options_reach_the_renderer(folder, tmp_path):
+    """`--clear-below inf --no-similarity --seed 2` gives the picture the API gives."""
+    from PIL import Image
+
+    from femice import cli
+
+    out = tmp_path / "cli.png"
+    assert cli.main(["render", str(folder), "--views", "photo", "-o", str(out), "-q",
+                     "--size", "64x48", "--spp", "2", "--seed", "2", "--clear-below", "inf",
+                     "--no-similarity"]) == 0
+    api = photo.render_photo(folder, tmp_path / "api.png", size=SIZE, spp=2, seed=2,
+                             clear_below=float("inf"), similarity=False)
+    other = photo.render_photo(folder, tmp_path / "other.png", size=SIZE, spp=2, seed=2)
+    read = lambda p: np.asarray(Image.open(p).convert("RGB"), int)  # noqa: E731
+    assert np.abs(read(out) - read(api.files[0])).max() <= 1
+    assert np.abs(read(out) - read(other.files[0])).mean() > 1  # the options matter
+
+
 def test_exr_is_linear_and_budget_stops(data, tmp_path):
     ph = photo.render_photo(data.folder, tmp_path / "p.exr", size=SIZE, seconds=0.01, _data=data)
     assert ph.spp >= 1 and ph.files == [tmp_path / "p.exr"]

@@ -194,7 +194,7 @@ def add_cli(subparsers, run_parser=None):
                     help=f"Henyey-Greenstein asymmetry (default {_photo.HG_G:g})")
     ph.add_argument("--clear-below", type=float, metavar="PHI",
                     help="gas fraction below which the field is clear ice (default: the "
-                         "scene's air.clear_threshold; 1 shows the bubbles without the cloud)")
+                         "scene's air.clear_threshold; inf shows the bubbles without the cloud)")
     ph.add_argument("--no-similarity", action="store_true",
                     help="scatter in the cloud with the phase function g itself, not by the "
                          "similarity relation (slower, noisier)")
