@@ -101,7 +101,7 @@ def main(argv=None):
                                         "clear_below": "inf", "seconds": round(ph.seconds, 1)}
             entry["machine"] = f"{platform.machine()}, {__import__('os').cpu_count()} cores " \
                                "(shared with other jobs)"
-            record[name] = entry
+            record[name] = {**record.get(name, {}), **entry}  # keep what was not redone
             record_path.write_text(json.dumps(record, indent=1) + "\n")
             print(name, json.dumps(entry), flush=True)
 
