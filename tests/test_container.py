@@ -4,6 +4,8 @@
 import json
 import math
 import os
+import re
+import shutil
 import signal
 import subprocess
 import sys
@@ -109,16 +111,34 @@ def test_a_run_writes_nothing_outside_its_output_folder(tmp_path):
     code = ("import sys, femice._fltk_guard as g\nfrom femice.cli import main\n"
             "rc = main(['run', '-q', '--count', '600', '-o', sys.argv[1]])\n"
             "print(rc, g.status)")
+    trace = tmp_path / "strace.txt"
+    # strace (where it runs) sees this process tree's own writes; the mtimes under
+    # /etc/fltk would also see another femice process on the machine
+    tracer = (["strace", "-f", "-qq", "-e", "trace=open,openat,creat,mkdir,rename,unlink",
+               "-o", str(trace)] if shutil.which("strace") and
+              subprocess.run(["strace", "-o", os.devnull, "true"],
+                             capture_output=True).returncode == 0 else [])
     before = _etc_fltk()
     time.sleep(0.02)  # a rewrite within the same clock tick would keep the mtime
-    p = subprocess.run([sys.executable, "-c", code, str(out)], capture_output=True, text=True,
-                       env=dict(os.environ, HOME=str(home), TMPDIR=str(tmp)), timeout=300)
+    p = subprocess.run(tracer + [sys.executable, "-c", code, str(out)], capture_output=True,
+                       text=True, env=dict(os.environ, HOME=str(home), TMPDIR=str(tmp)),
+                       timeout=300)
     assert p.returncode == 0, p.stderr[-2000:]
     rc, status = p.stdout.strip().splitlines()[-1].split(" ", 1)
     assert rc == "0" and (out / "summary.json").is_file()
     assert os.listdir(home) == [] and os.listdir(tmp) == []
-    after = _etc_fltk()
-    changed = {k for k in before.keys() | after.keys() if before.get(k) != after.get(k)}
+    if tracer:
+        changed = set()
+        for line in trace.read_text().splitlines():
+            m = re.search(r'(open|openat|creat|mkdir|rename|unlink)\((?:AT_FDCWD, )?"(/etc/[^"]*)"'
+                          r'(.*)\) = (-?\d+)', line)
+            if m and int(m.group(4)) >= 0 and (m.group(1) != "open" and m.group(1) != "openat"
+                                               or re.search(r"O_WRONLY|O_RDWR|O_CREAT",
+                                                            m.group(3))):
+                changed.add(m.group(2))
+    else:
+        after = _etc_fltk()
+        changed = {k for k in before.keys() | after.keys() if before.get(k) != after.get(k)}
     if os.geteuid() != 0 or _mount_namespace_allowed():
         assert changed == set(), (status, changed)
     else:  # root, and the kernel refuses a mount namespace: the documented remainder
