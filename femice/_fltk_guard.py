@@ -81,7 +81,7 @@ def prime_fltk_options() -> str:
             reason = _read_only_etc()
             if reason is None:
                 reason = "read-only /etc"
-            elif os.geteuid() != 0:
+            elif getattr(os, "geteuid", lambda: 1)() != 0:  # (Windows has no geteuid)
                 # a normal user cannot write /etc/fltk anyway: let FLTK read its options
                 # here so that nothing of this happens in the caller's thread
                 reason = f"not root ({reason})"
