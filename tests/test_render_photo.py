@@ -132,6 +132,48 @@ def test_without_mitsuba_one_line_install_hint(folder, tmp_path, monkeypatch, ca
 mi = pytest.importorskip("mitsuba")
 
 
+def test_extinction_uses_the_fields_own_radius_per_voxel(data):
+    """A field whose cloud has two micro-bubble radii (a and 2a at one gas fraction)
+    hands Mitsuba twice the extinction where the bubbles are smaller, and sigma = 3 phi
+    Q / (4 a) in each; where the field has no radius the scene's cloud radius is used."""
+    real = data.field_arrays
+    lo, hi = data.bounds
+    f = {"origin": real["origin"], "spacing": real["spacing"]}
+    shape = real["density"].shape
+    centres = f["origin"] + f["spacing"] * np.argwhere(np.ones(shape, bool))
+    r = np.linalg.norm(centres - data.centre, axis=1).reshape(shape)
+    x = centres[:, 0].reshape(shape)
+    phi, a = 0.05, 40e-6
+    f["density"] = np.where(r < 0.6 * RADIUS, phi, 0.0)
+    f["micro_radius"] = np.where(f["density"] > 0, np.where(x < data.centre[0], a, 2 * a), 0.0)
+    fake = ResultData(data.folder)
+    fake.field_arrays = f  # the cached property, replaced
+    mi.set_variant(photo.pick_variant())
+    kw = dict(size=SIZE, ior=studio.ICE_IOR, q_ext=2.0, albedo=1.0, g=0.8, environment=None,
+              max_depth=4)
+    def handed(**more):
+        scene = studio.build_scene(mi, fake, radius=None, **kw, **more)
+        return np.asarray(mi.traverse(scene)["ice.interior_medium.sigma_t.data"])[..., 0]
+
+    sigma, box_lo, box_size = studio.extinction_grid(fake)
+    grid = handed(similarity=False)
+    assert np.allclose(grid, sigma.transpose(2, 1, 0), rtol=1e-6)  # the grid Mitsuba got
+    # the similarity relation: isotropic scattering at sigma (1 - g)
+    assert np.allclose(handed(similarity=True), (1 - 0.8) * grid, rtol=1e-6)
+    xs = box_lo[0] + box_size[0] * (np.arange(sigma.shape[0]) + 0.5) / sigma.shape[0]
+    small = sigma[xs < data.centre[0] - f["spacing"]]
+    large = sigma[xs > data.centre[0] + f["spacing"]]
+    assert small.max() == pytest.approx(3 * phi * 2.0 / (4 * a), rel=1e-6)
+    assert large.max() == pytest.approx(3 * phi * 2.0 / (4 * 2 * a), rel=1e-6)
+    assert small.max() / large.max() == pytest.approx(2.0, rel=1e-9)
+    # no radius in the field: the scene's bubbles.cloud_radius; an option: one radius
+    f["micro_radius"] = np.zeros(shape)
+    fallback, _, _ = studio.extinction_grid(fake)
+    assert fallback.max() == pytest.approx(3 * phi * 2 / (4 * data.cloud_radius), rel=1e-6)
+    one, _, _ = studio.extinction_grid(fake, radius=1e-4)
+    assert one.max() == pytest.approx(3 * phi * 2 / (4 * 1e-4), rel=1e-6)
+
+
 def test_variant_is_one_that_renders():
     from femice.render import views
 
@@ -168,6 +210,47 @@ def test_milky_core_scatters_light_to_the_camera(data):
     assert milky[core].mean() > 1.3 * clear[core].mean()
     # away from the ice (the top corners: environment) the pictures agree
     assert milky[:4, :4].mean() == pytest.approx(clear[:4, :4].mean(), rel=0.25)
+
+
+def _blocks(img, k=4):
+    h, w = img.shape[0] // k * k, img.shape[1] // k * k
+    return img[:h, :w].reshape(h // k, k, w // k, k, -1).mean(axis=(1, 3))
+
+
+def test_bubbles_show_in_clear_ice_above_the_noise(data):
+    """With the cloud made clear, the bubbles change the picture of the ice far more than
+    another seed does (4x4-pixel blocks: the refraction and total reflection at the
+    air-in-ice interfaces, not noise).  The fixture's 45 bubbles are about a pixel
+    across at this size, so they are drawn 4x larger (same centres and orientations)."""
+    kw = dict(size=(96, 72), spp=16, clear_below=float("inf"))
+    big, without = ResultData(data.folder), ResultData(data.folder)
+    big.bubble_arrays = dict(data.bubble_arrays, axes=4 * data.bubble_arrays["axes"])
+    without.bubble_arrays = {k: v[:0] for k, v in data.bubble_arrays.items()}
+    a = photo.render_photo(data.folder, None, seed=0, _data=big, **kw).image
+    b = photo.render_photo(data.folder, None, seed=1, _data=big, **kw).image
+    c = photo.render_photo(data.folder, None, seed=0, _data=without, **kw).image
+    ice = (slice(72 // 4, 3 * 72 // 4), slice(96 // 4, 3 * 96 // 4))
+    A, B, C = (_blocks(x[ice]) for x in (a, b, c))
+    noise, bubbles = np.abs(A - B).mean(), np.abs(A - C).mean()
+    assert bubbles > 3 * noise, (bubbles, noise)
+
+
+def test_cli_photo_options_reach_the_renderer(folder, tmp_path):
+    """`--clear-below inf --no-similarity --seed 2` gives the picture the API gives."""
+    from PIL import Image
+
+    from femice import cli
+
+    out = tmp_path / "cli.png"
+    assert cli.main(["render", str(folder), "--views", "photo", "-o", str(out), "-q",
+                     "--size", "64x48", "--spp", "2", "--seed", "2", "--clear-below", "inf",
+                     "--no-similarity"]) == 0
+    api = photo.render_photo(folder, tmp_path / "api.png", size=SIZE, spp=2, seed=2,
+                             clear_below=float("inf"), similarity=False)
+    other = photo.render_photo(folder, tmp_path / "other.png", size=SIZE, spp=2, seed=2)
+    read = lambda p: np.asarray(Image.open(p).convert("RGB"), int)  # noqa: E731
+    assert np.abs(read(out) - read(api.files[0])).max() <= 1
+    assert np.abs(read(out) - read(other.files[0])).mean() > 1  # the options matter
 
 
 def test_exr_is_linear_and_budget_stops(data, tmp_path):

@@ -31,7 +31,7 @@ from ..errors import OutputError
 from . import _common as c
 from . import studio
 from ._data import result_data
-from .studio import ALBEDO, BUBBLE_RADIUS, HG_G, ICE_IOR, Q_EXT, extinction_coefficient
+from .studio import ALBEDO, HG_G, ICE_IOR, Q_EXT, extinction_coefficient
 
 __all__ = ["render_photo", "Photo", "pick_variant", "tone_map",
            "mitsuba_available", "PHOTO_FORMATS", "INSTALL_HINT"]
@@ -40,6 +40,8 @@ __all__ = ["render_photo", "Photo", "pick_variant", "tone_map",
 PHOTO_FORMATS = {**c.RASTER_FORMATS, ".exr": "EXR"}
 INSTALL_HINT = "the photo view needs Mitsuba 3: pip install 'femice[photo]' (or pip install mitsuba)"
 
+DEFAULT_SPP = 32         # samples per pixel by default: <= 60 s at 640x480 on 2 cores
+HIGH_SPP = 256           # the high-quality setting of the README's time table
 PASS_LANES = 2 ** 22     # samples per pass at most (pixels x spp): bounds the LLVM memory
 VARIANTS = ("llvm_ad_rgb", "scalar_rgb")
 
@@ -214,10 +216,10 @@ def _passes(spp: int, pixels: int) -> list[int]:
     return [per] * n + ([rest] if rest else [])
 
 
-def render_photo(folder, path=None, *, size=(640, 480), spp=64, seconds=None, seed=0,
-                 environment=None, bubble_radius=BUBBLE_RADIUS, q_ext=Q_EXT, albedo=ALBEDO,
+def render_photo(folder, path=None, *, size=(640, 480), spp=DEFAULT_SPP, seconds=None, seed=0,
+                 environment=None, bubble_radius=None, q_ext=Q_EXT, albedo=ALBEDO,
                  g=HG_G, ior=ICE_IOR, clear_below=None, max_depth=64, exposure=1.0, exr=False,
-                 variant=None,
+                 variant=None, similarity=True,
                  progress=None, _data=None) -> Photo:
     """Path-trace the ice with Mitsuba 3: refractive shell, air bubbles, milky core.
 
@@ -231,7 +233,8 @@ def render_photo(folder, path=None, *, size=(640, 480), spp=64, seconds=None, se
     size : (int, int)
         Width and height in pixels.
     spp : int
-        Samples per pixel (ignored when ``seconds`` is given).
+        Samples per pixel (ignored when ``seconds`` is given); :data:`DEFAULT_SPP`,
+        :data:`HIGH_SPP` for a high-quality picture.
     seconds : float, optional
         Time budget [s]: passes are taken until the next one would not fit (at
         least one); the sample count it reached is reported.
@@ -239,14 +242,20 @@ def render_photo(folder, path=None, *, size=(640, 480), spp=64, seconds=None, se
         Seed of the first pass (pass k uses ``seed + k``).
     environment : path, optional
         An HDR environment map (lat-long .exr or .hdr, z up) instead of the studio.
-    bubble_radius : float
-        Micro-bubble radius a of the cloudy core [m] (default 50 um).
+    bubble_radius : float, optional
+        One micro-bubble radius a for the whole cloudy core [m].  Default: the field's
+        own radius per voxel (``micro_radius``), and the scene's ``bubbles.cloud_radius``
+        where the field has none.
     q_ext : float
         Extinction efficiency of a micro-bubble (default 2, the large-sphere limit).
     albedo : float
         Single-scattering albedo of the cloudy core (default 1).
     g : float
         Henyey-Greenstein asymmetry of the cloudy core (default 0.8).
+    similarity : bool
+        Render the cloud with the similarity relation (isotropic scattering at
+        ``sigma (1 - g)``, :func:`femice.render.studio.build_scene`); False: the
+        forward phase function ``g`` itself (slower and noisier at equal samples).
     ior : float
         Refractive index of the ice (default 1.309).
     clear_below : float, optional
@@ -284,14 +293,15 @@ def render_photo(folder, path=None, *, size=(640, 480), spp=64, seconds=None, se
                            ("seconds", seconds, seconds is None or seconds > 0)):
         if not ok:
             raise OutputError(f"photo: bad {key} {value!r}")
-    extinction_coefficient(1.0, bubble_radius, q_ext)  # checks the radius
+    if bubble_radius is not None:
+        extinction_coefficient(1.0, bubble_radius, q_ext)  # checks the radius
     data = result_data(folder, _data)
     t0 = time.perf_counter()
     chosen = pick_variant(variant)
     mi.set_variant(chosen)
     scene = studio.build_scene(mi, data, size=size, ior=ior, radius=bubble_radius, q_ext=q_ext,
                    albedo=albedo, g=g, environment=environment, max_depth=max_depth,
-                   clear_below=clear_below)
+                   clear_below=clear_below, similarity=similarity)
     pixels = size[0] * size[1]
     if seconds is None:
         plan = _passes(spp, pixels)
