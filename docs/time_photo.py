@@ -45,6 +45,8 @@ def main(argv=None):
             folder = Path(tmp) / "sphere_mould"
             subprocess.run(_femice("run", ROOT / "meshes" / "sphere_mould.toml", "-q",
                                    "--count", args.count, "-o", folder), check=True)
+        if args.keep:
+            Path(args.keep).mkdir(parents=True, exist_ok=True)
         rows = []
         for size in args.sizes:
             for label, spp in zip(("default", "high quality"), args.spp):
