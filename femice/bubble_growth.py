@@ -50,10 +50,13 @@ from scipy.spatial import cKDTree
 from .bubbles import frames_along
 from .capsules import Capsules, segment_distance
 
-__all__ = ["BubbleGrowth", "Fronts", "MAX_PARTS"]
+__all__ = ["BubbleGrowth", "Fronts", "MAX_PARTS", "MAX_EGGS"]
 
 #: most parts one deposit is split into (module notes): a spacing of s / 8
 MAX_PARTS = 64
+#: most eggs one deposit is set out as (8 per axis in its cell of side s); the gas of the
+#: rest is micro-bubbles
+MAX_EGGS = 512
 
 
 class Fronts:
@@ -219,10 +222,10 @@ class BubbleGrowth:
         """Current ellipsoid of tubes ``tids``: (first host, centre, axes, rotation, volume).
 
         A tube is a cylinder of radius up to ``rmax`` (``0.9 lambda / 2``) along its path,
-        ``L + s`` long (each deposit stands for a cell ``s`` deep); it is drawn as the ellipsoid of the same
-        length and volume (radius ``sqrt(3 V / (4 pi b))``, ``b = (L + s) / 2``; a sphere of
-        the same volume where that would be wider than long).  ``volume`` is the gas it holds,
-        at most the cylinder's volume.
+        ``L + s`` long (each deposit stands for a cell ``s`` deep); it is drawn as the
+        ellipsoid of the same length and volume (radius ``sqrt(3 V / (4 pi b))``,
+        ``b = (L + s) / 2``; a sphere of the same volume where that would be wider than
+        long).  ``volume`` is the gas it holds, at most the cylinder's volume.
         """
         tids = np.asarray(tids, dtype=np.int64)
         T = self._tubes
@@ -309,7 +312,7 @@ class BubbleGrowth:
             m = int(self._sites.gas[k] // ve) if ve > 0 else 0
             if m < 1:
                 continue
-            m_fit = min(m, 512)
+            m_fit = min(m, MAX_EGGS)
             centres = self._lattice(self._sites.tip[k], dh, m_fit, h)
             for c in centres:
                 batch.append((k, h, c, rh, dh, self._sites.take(k, ve)))
