@@ -186,8 +186,11 @@ _FS_IOC_GETFLAGS, _FS_IMMUTABLE_FL, _FS_APPEND_FL = 0x80086601, 0x10, 0x20
 def _locked_flag(path: Path) -> str | None:
     """'immutable' or 'append-only' (``chattr +i`` / ``+a``, which bind root too), else None."""
     import array
-    import fcntl
 
+    try:
+        import fcntl
+    except ImportError:   # not POSIX (Windows): no such flags
+        return None
     try:
         fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | os.O_NOFOLLOW)
     except OSError:
