@@ -92,20 +92,6 @@ class ResultData:
                 "spacing": float(f.spacing),
                 "micro_radius": np.where(np.isfinite(a) & (a > 0), a, 0.0)}
 
-    @property
-    def cloud_radius(self) -> float:
-        """``bubbles.cloud_radius`` of the scene [m]: the micro-bubble radius of the cloud."""
-        import tomllib
-
-        from ..scene import BubbleSpec
-
-        p = self.folder / "scene.toml"
-        try:
-            table = tomllib.loads(p.read_text()).get("bubbles", {})
-        except (OSError, ValueError) as e:
-            raise OutputError(f"{p}: cannot read ({e})") from None
-        return float(table.get("cloud_radius", BubbleSpec().cloud_radius))
-
     @functools.cached_property
     def surface(self):
         """The container surface, triangulated, with outward point normals ``Normals``."""
@@ -128,15 +114,20 @@ class ResultData:
             raise OutputError(f"{p}: cannot read ({e})") from None
 
     @functools.cached_property
-    def scene_air(self) -> dict:
-        """The ``[air]`` table of scene.toml (the resolved scene: every key present)."""
+    def scene_tables(self) -> dict:
+        """scene.toml as its tables (the resolved scene: every key present)."""
         import tomllib
 
         p = self.folder / "scene.toml"
         try:
-            return dict(tomllib.loads(p.read_text()).get("air", {}))
+            return tomllib.loads(p.read_text())
         except (OSError, ValueError) as e:
             raise OutputError(f"{p}: cannot read ({e})") from None
+
+    @property
+    def scene_air(self) -> dict:
+        """The ``[air]`` table of scene.toml."""
+        return dict(self.scene_tables.get("air", {}))
 
     @property
     def clear_threshold(self) -> float:
@@ -144,6 +135,14 @@ class ResultData:
         from ..scene import AirSpec
 
         return float(self.scene_air.get("clear_threshold", AirSpec().clear_threshold))
+
+    @property
+    def cloud_radius(self) -> float:
+        """``bubbles.cloud_radius`` of the scene [m]: the micro-bubble radius of the cloud."""
+        from ..scene import BubbleSpec
+
+        table = self.scene_tables.get("bubbles", {})
+        return float(table.get("cloud_radius", BubbleSpec().cloud_radius))
 
     # -- numbers ----------------------------------------------------------
     @property
