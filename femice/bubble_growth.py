@@ -165,9 +165,7 @@ class BubbleGrowth:
         self._tubes = Fronts()
         self._tube_host: list[int] = []          # the particle whose deposit started each tube
         self._sites = Fronts()
-        self._site_r: list[float] = []           # egg radius of each site (last deposit's r)
-        self._site_dir: list[np.ndarray] = []
-        self._site_host: list[int] = []
+        self._site_last: dict[int, tuple] = {}   # site -> (host, r, direction) of its last deposit
         self._eggs: list[tuple] = []              # (host, centre, axes, rotation, volume) per batch
         self._final: dict[int, tuple] = {}        # closed tube -> (centre, axes, rotation, volume)
         self._closed_tubes = Capsules()          # enclosed bubbles, which later ones must not enter
@@ -288,7 +286,7 @@ class BubbleGrowth:
         if len(hosts) == 0:
             return
         np.subtract.at(self.bubble_gas, hosts, gas)
-        np.maximum(self.bubble_gas, 0.0, out=self.bubble_gas)
+        self.bubble_gas[hosts] = np.maximum(self.bubble_gas[hosts], 0.0)   # round-off
         self._add_cloud(hosts, gas, np.minimum(self.radius[hosts], self.a_cloud))
 
     # -- eggs ---------------------------------------------------------------------------
@@ -301,13 +299,9 @@ class BubbleGrowth:
         batch = []     # (site, host, centre (3,), radius, direction, parts [[host, gas]...])
         q = self.q_egg
         for h, k, g, rh, dh in zip(hosts.tolist(), sid.tolist(), gas.tolist(), r.tolist(), d):
-            while len(self._site_r) < len(self._sites):
-                self._site_r.append(0.0)
-                self._site_dir.append(np.zeros(3))
-                self._site_host.append(-1)
             self.bubble_gas[h] += g
             self._sites.add(k, h, g)
-            self._site_r[k], self._site_dir[k], self._site_host[k] = rh, dh, h
+            self._site_last[k] = (h, rh, dh)
             ve = 4.0 / 3.0 * np.pi * q * rh ** 3
             m = int(self._sites.gas[k] // ve) if ve > 0 else 0
             if m < 1:
@@ -360,8 +354,8 @@ class BubbleGrowth:
             near = np.array(near)
             bj, aj = q * a[near] * f[near], a[near] * f[near]
             half = np.maximum(bj - aj, 0.0)[:, None] * axis[near]
-            dist = segment_distance(np.repeat(centres[k][None], len(near), 0), np.zeros((len(near), 3)),
-                                    centres[near] - half, 2 * half)
+            here = np.repeat(centres[k][None], len(near), 0)
+            dist = segment_distance(here, np.zeros((len(near), 3)), centres[near] - half, 2 * half)
             f[k] = min(f[k], float(np.min(0.95 * (dist - aj))) / (q * a[k]))
         keep = a * f >= self.a_cloud     # smaller than the cloud radius: micro-bubbles
         f = np.where(keep, f, 0.0)
@@ -391,8 +385,8 @@ class BubbleGrowth:
             if a < self.a_cloud:
                 self._to_cloud(*_split(parts))
                 continue
-            batch.append((k, self._site_host[k], self._sites.tip[k], self._site_r[k],
-                          self._site_dir[k], parts))
+            h, rh, dh = self._site_last[k]
+            batch.append((k, h, self._sites.tip[k], rh, dh, parts))
         self._emit(batch)
 
     # -- the calls the model makes --------------------------------------------------------

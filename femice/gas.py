@@ -71,8 +71,9 @@ State per particle
      ``lambda = r sqrt(pi / c_w) = 2 (D/v) sqrt((S - 1) c_sat / c_w)`` (5.) with ``c_w``
      the mean gas content of the water still liquid (dissolved and waiting at the front:
      the gas the fronts take in; it rises as the water shrinks; one value for the whole
-     container); a deposit whose ``lambda`` is below the particle spacing is split over ``(s / lambda)^2`` points across its cell, so bubbles stand
-     ``lambda`` apart whatever the particle spacing.  A tube is a cylinder along the
+     container); a deposit whose ``lambda`` is below the particle spacing is split over
+     ``(s / lambda)^2`` points across its cell, so bubbles stand ``lambda`` apart
+     whatever the particle spacing.  A tube is a cylinder along the
      path of its tip whose cross-section holds the gas it collects (``pi r^2`` per unit
      length where the water feeds it at ``c_w``; up to ``0.9 lambda / 2``, where it would
      touch the next), drawn as the ellipsoid of its length and volume;
@@ -88,8 +89,9 @@ State per particle
    sideways, times ``v``), and then, like an egg when it forms, it stops growing where it
    would enter a bubble enclosed before it (capsule test, 5 % gap; :mod:`femice.capsules`);
    the gas that no longer fits, and the gas of a tube beyond the radius at which it would
-   touch the next, stays in the ice as micro-bubbles.  Bubbles are final: frames show enclosed bubbles only, which
-   never change, so the bubble count over frames never decreases.
+   touch the next, stays in the ice as micro-bubbles.  Bubbles are final: frames show
+   enclosed bubbles only, which never change, so the bubble count over frames never
+   decreases.
 
 Gas volumes are at STP, which at the 0 C and 1 atm of the interface is their real
 volume (the Laplace pressure ``2 sigma / r`` of a 0.1 mm bubble, 1.5 kPa, is neglected).
