@@ -50,6 +50,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ._sparse import csr_rows
 from .bubbles import BUBBLE, CLEAR, CLOUDY, evaluate
 from .gas import GasState
 from .particles import neighbour_graph
@@ -109,12 +110,10 @@ class AirTransfer:
         wet = ~is_ice[self._nb]          # only pairs with water matter from here on
         own, nb, w = self._own[wet], self._nb[wet], self._w[wet]
         if len(new):
-            start = self.indptr[new]
-            cnt = self.indptr[new + 1] - start
-            pos = np.arange(int(cnt.sum())) + np.repeat(start - (np.cumsum(cnt) - cnt), cnt)
+            row, pos = csr_rows(self.indptr, new)
             nb_new = self.indices[pos]
             keep = ~is_ice[nb_new]
-            row = np.repeat(np.arange(len(new)), cnt)[keep]
+            row = row[keep]
             own_new, nb_new, w_new = new.astype(np.int32)[row], nb_new[keep], self.weight[pos[keep]]
             # merge the new rows into the lists, which stay sorted by i (the new ones go
             # before the first old pair of a larger i; both sides are sorted)

@@ -105,6 +105,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
+from ._sparse import csr_rows
 from .bubble_growth import BubbleGrowth
 from .bubbles import BUBBLE, CLEAR, CLOUDY, WATER_STATE, Bubbles
 from .particles import neighbour_graph  # noqa: F401  (the model's graph; re-exported)
@@ -113,15 +114,6 @@ from .scene import air_solubility
 __all__ = ["neighbour_graph", "PhysicalGas", "GasState", "tube_radius", "TUBE", "EGG"]
 
 TUBE, EGG = 1, 2
-
-
-def _rows(indptr, idx):
-    """Positions in the CSR arrays of the rows ``idx``, and the local row of each."""
-    start = indptr[idx]
-    cnt = indptr[idx + 1] - start
-    owner = np.repeat(np.arange(len(idx), dtype=np.int64), cnt)
-    pos = np.arange(len(owner)) + np.repeat(start - (np.cumsum(cnt) - cnt), cnt)
-    return owner, pos
 
 
 def tube_radius(speed, *, diffusivity, supersaturation, saturation):
@@ -228,7 +220,7 @@ class PhysicalGas(BubbleGrowth):
 
     def _far(self, idx, water):
         """W-weighted mean dissolved gas of the water neighbours of ``idx`` (own value if none)."""
-        owner, pos = _rows(self.indptr, idx)
+        owner, pos = csr_rows(self.indptr, idx)
         nb = self.indices[pos]
         wet = water[nb]
         o, nb, w = owner[wet], nb[wet], self.w[pos[wet]]
@@ -367,7 +359,7 @@ class PhysicalGas(BubbleGrowth):
         for _ in range(200):
             if len(idx) == 0:
                 return
-            owner, pos = _rows(self.indptr, idx)
+            owner, pos = csr_rows(self.indptr, idx)
             nb = self.indices[pos]
             ice = is_ice[nb]
             owner, nb = owner[ice], nb[ice]

@@ -74,6 +74,7 @@ import scipy.sparse as sp
 
 from ..container import Container
 from ..errors import SceneError
+from .._sparse import csr_rows
 from ..linalg import pcg
 from ..scene import BOUNDARY_TAGS, Scene
 from .base import ICE_ANY, HeatSolver, StepStats, blend_properties, enthalpy_newton
@@ -102,10 +103,8 @@ def _add_major_product(m, major, values, out):
     form, in the same order (bitwise the same), minus the cost of slicing a matrix
     every step.
     """
-    start = m.indptr[major]
-    cnt = m.indptr[major + 1] - start
-    pos = np.arange(int(cnt.sum())) + np.repeat(start - (np.cumsum(cnt) - cnt), cnt)
-    w = m.data[pos] if values is None else m.data[pos] * np.repeat(values, cnt)
+    owner, pos = csr_rows(m.indptr, major)
+    w = m.data[pos] if values is None else m.data[pos] * values[owner]
     out += np.bincount(m.indices[pos], weights=w, minlength=len(out))
 
 
