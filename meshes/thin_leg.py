@@ -1,6 +1,6 @@
 """A thin leg: the case where seeding used to cost the bounding box, not the volume.
 
-A 4 cm long round leg (radius 2 mm) along the diagonal of its bounding box, so the
+A 4 cm long round leg (radius 1.8 mm) along the diagonal of its bounding box, so the
 water fills about 2.3 % of the box (issue 11: 41.6 s of 43 s went to seeding, because
 every lattice point of the box went through the point-location test).
 
@@ -8,7 +8,8 @@ every lattice point of the box went through the point-location test).
                                          # meshing and seeding of the default 30k particles
 
 The timing is a measurement, printed, not a test (see tests/geometry/test_particles.py for the
-checks that the faster seeding keeps exactly the same particles).
+checks that the faster seeding keeps exactly the same particles); the comparison per
+particle with a cube is ``python validation/bench.py --seeding`` (validation/bench_seeding.py).
 """
 
 from __future__ import annotations

@@ -17,7 +17,7 @@ def test_quick_bench(tmp_path):
     saved = json.loads((tmp_path / "bench.json").read_text())
     assert (tmp_path / "bench_scaling.png").stat().st_size > 0
     assert set(saved) == {"meta", "cases", "scaling", "ratios", "blas_threads", "profile",
-                          "femice_threads"}
+                          "femice_threads", "seeding_thin"}
     one, two = (saved["cases"][c]["median"] for c in ("cube_295k_1thread", "cube_295k"))
     assert one["n_particles"] == two["n_particles"] and one["n_steps"] == two["n_steps"]
     ft = saved["femice_threads"]
@@ -42,6 +42,14 @@ def test_quick_bench(tmp_path):
     assert nv["max_abs_diff_K"] < 1e-3  # same model, same alpha: the solutions agree
     fd = saved["ratios"]["fe_vs_fd"]
     assert "skipped" in fd or fd["vs_cube_295k"]["ratio_fd_over_fe_total"] > 0
+    st = saved["seeding_thin"]["3000"]
+    for shape in ("leg", "cube_file", "box"):
+        r = st[shape]
+        assert r["n_particles"] > 0 and r["seeding_s"] > 0 and len(r["runs_s"]) == 3
+        assert r["us_per_particle"] == pytest.approx(1e6 * r["seeding_s"] / r["n_particles"])
+    assert st["leg"]["fill"] < 0.03 and st["box"]["fill"] == pytest.approx(1.0)
+    assert st["leg_over_box"] == pytest.approx(st["leg"]["us_per_particle"]
+                                               / st["box"]["us_per_particle"])
     p = saved["profile"]
     assert p["slowest_phase"] in PHASES
     assert 2 <= len(p["top15_cumulative"]) <= 16 and all(isinstance(s, str) for s in p["top15_cumulative"])

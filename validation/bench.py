@@ -76,6 +76,10 @@ run): seeding, set-up, loop and total on every core of the process and on one.
 ``blas_threads``  one mid-run heat step of ``cube_295k`` (state captured at 50% frozen),
 repeated with numpy's OpenBLAS at its default thread count and at one thread, alternating.
 
+``seeding_thin``  seeding a thin leg (2.3 % of its box) against a cube STL and the built-in
+cube, per particle kept, at 30k and 300k particles, in one fresh process
+(:mod:`validation.bench_seeding`; ``--seeding`` runs it alone into ``bench_seeding.json``).
+
 ``profile``  cProfile of ``cube_295k``, one profiler per phase (switched at the phase
 boundaries by wrapping ``mesh_container``, ``seed_particles``, ``make_gas_model`` in
 ``femice.simulate``; femice's code is not changed): the top-15 cumulative entries of
@@ -681,6 +685,7 @@ def run_bench(quick: bool = False, *, repeats: int | None = None, out_dir=None,
                 print(f"  {name:16s} {msg}  ({time.perf_counter() - t0:.1f} s)", flush=True)
         prof_res = _pool_map(_profile_worker, [prof_task], 1)[0]
         naive_res = _pool_map(_naive_worker, [naive_task], 1)[0]
+    seeding_res = _pool_map(_seeding_worker, [_seeding_task(quick)], 1)[0]
 
     out = {"meta": _meta(quick, repeats, processes), "cases": {}}
     for name, spec in cases.items():
@@ -705,6 +710,7 @@ def run_bench(quick: bool = False, *, repeats: int | None = None, out_dir=None,
             k: {"default": base["timings"][k], "1 thread": one["timings"][k],
                 "speed-up": one["timings"][k] / max(base["timings"][k], 1e-12)}
             for k in ("seeding", "setup", "loop", "total")}
+    out["seeding_thin"] = seeding_res
     out["profile"] = _profile_summary(prof_res, base)
     out["meta"]["bench_wall_s"] = time.perf_counter() - wall0
     out["meta"]["git_at_end"] = _git_state()
@@ -727,6 +733,38 @@ def run_bench(quick: bool = False, *, repeats: int | None = None, out_dir=None,
         print(format_table(out))
         if out_dir is not None:
             print(f"\nwrote {out_dir / 'bench.json'} and {out_dir / 'bench_scaling.png'}")
+    return out
+
+
+def _seeding_task(quick: bool) -> dict:
+    return {"counts": (3000,), "repeats": 3} if quick else {"counts": (30_000, 300_000), "repeats": 7}
+
+
+def _seeding_worker(task: dict) -> dict:
+    """The thin-shape seeding comparison (validation.bench_seeding), in a fresh process."""
+    from validation.bench_seeding import seeding_comparison
+
+    try:
+        return seeding_comparison(task["counts"], task["repeats"])
+    except Exception as e:  # recorded, as a case that cannot run
+        return {"error": f"{type(e).__name__}: {e}"}
+
+
+def run_seeding(quick: bool = False, out_dir=None, verbose: bool = True) -> dict:
+    """Only the seeding comparison; writes ``bench_seeding.json`` into ``out_dir`` if given."""
+    from validation.bench_seeding import format_seeding
+
+    out = {"meta": _meta(quick, _seeding_task(quick)["repeats"], 1),
+           "seeding_thin": _pool_map(_seeding_worker, [_seeding_task(quick)], 1)[0]}
+    if out_dir is not None:
+        from femice.output.write import json_default
+
+        path = Path(out_dir) / "bench_seeding.json"
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(json.dumps(out, indent=1, default=json_default) + "\n")
+    if verbose:
+        r = out["seeding_thin"]
+        print(r["error"] if "error" in r else format_seeding(r))
     return out
 
 
@@ -944,6 +982,11 @@ def format_table(out: dict) -> str:
             r = bl["cube_295k_runs"]["loop_solve"]
             lines.append(f"cube_295k loop_solve: default threads {r['default']:.2f} s vs 1 thread "
                          f"{r['1 thread']:.2f} s ({r['ratio']:.2f}x)")
+    st = out.get("seeding_thin")
+    if st is not None:
+        from validation.bench_seeding import format_seeding
+
+        lines.append(f"seeding: failed ({st['error']})" if "error" in st else format_seeding(st))
     p = out["profile"]
     lines.append(f"profile of cube_295k, slowest phase '{p['slowest_phase']}' "
                  f"(top-15 cumulative in the JSON under profile.top15_cumulative)")
@@ -958,8 +1001,13 @@ def main(argv=None) -> int:
     ap.add_argument("--processes", type=int, default=None, help="cases at the same time")
     ap.add_argument("--p2-cube", action="store_true",
                     help="also cube_295k with P2 (many minutes at full size)")
+    ap.add_argument("--seeding", action="store_true",
+                    help="only the thin-shape seeding comparison (bench_seeding.json)")
     a = ap.parse_args(argv)
     out_dir = a.out if a.out is not None else (RESULTS if not a.quick else None)
+    if a.seeding:
+        run_seeding(quick=a.quick, out_dir=out_dir)
+        return 0
     run_bench(quick=a.quick, repeats=a.repeats, out_dir=out_dir, processes=a.processes,
               p2_cube=a.p2_cube or None)
     return 0

@@ -24,6 +24,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from scipy.spatial import cKDTree
 
+from .._threads import threads
 from ..errors import ContainerError
 from .files import (TAG_CODES, VOLUME_MESH_SUFFIXES, is_volume_mesh, load_bodies,
                     load_volume_mesh, rebuilt_bodies, repair_report)
@@ -134,7 +135,8 @@ class Container:
             pts = (a[:, None] * (1 - u - v)[None, :, None] + b[:, None] * u[None, :, None]
                    + c[:, None] * v[None, :, None]).reshape(-1, 3)
             self._surface_tree = (cKDTree(pts), edge / m)
-        d, _ = self._surface_tree[0].query(x, distance_upper_bound=upper)
+        # the points split over threads: the same distances
+        d, _ = self._surface_tree[0].query(x, distance_upper_bound=upper, workers=threads())
         return d
 
     def sdf(self, x: np.ndarray) -> np.ndarray:

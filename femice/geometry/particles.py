@@ -217,27 +217,53 @@ def _lattice(container, s, spec):
     start = lo + 0.5 * ((hi - lo) - (n - 1) * s)  # centre the lattice in the box
     # only lattice points within some element's bounding box can be inside: the
     # location test then costs in proportion to the volume, not the box
-    node = np.flatnonzero(_lattice_candidates(container.p, container.t, start, s, n,
-                                              spec.jitter * s))
-    # the jitter of node k is the k-th draw of one stream (nodes in C order, as
-    # np.meshgrid 'ij'); drawn in chunks, only the candidates' rows are kept
-    rng = np.random.default_rng(spec.seed)
-    total, chunk = int(np.prod(n)), 1 << 20
-    jitter = np.empty((len(node), 3))
-    for lo_k in range(0, total, chunk):
-        d = rng.uniform(-spec.jitter * s, spec.jitter * s, size=(min(chunk, total - lo_k), 3))
-        a, b = np.searchsorted(node, [lo_k, lo_k + len(d)])
-        jitter[a:b] = d[node[a:b] - lo_k]
+    node = _lattice_candidates(container.p, container.t, start, s, n, spec.jitter * s)
     ijk = np.stack(np.unravel_index(node, tuple(n)), axis=1)
-    g = (start + s * ijk) + jitter
+    g = (start + s * ijk) + _jitter(spec.seed, node, spec.jitter * s)
+    # a point nearer the wall than the margin goes whatever the mesh says, so the depth
+    # test comes first and only the deep points pay for the (costlier) location: on a
+    # thin shape a fifth of the candidates are near the wall, most of them outside
+    depth = (container.wall_distance(g, upper=1.01 * spec.margin * s)
+             if container.shape == "file" else -container.sdf(g))
+    g = g[depth >= spec.margin * s]
     # the tetrahedral mesh is a faceted approximation of a curved wall: keep only
     # points it contains, so every particle has an element
     elem, bary, inside = container.locator.locate(g)
-    g, elem, bary = g[inside], elem[inside], bary[inside]
-    depth = (container.wall_distance(g, upper=1.01 * spec.margin * s)
-             if container.shape == "file" else -container.sdf(g))
-    keep = depth >= spec.margin * s
-    return g[keep], elem[keep], bary[keep]
+    return g[inside], elem[inside], bary[inside]
+
+
+#: lattice nodes between two candidates below which the jitter stream is drawn through
+#: instead of skipped (a skip costs about as much as drawing this many rows)
+_DRAW_THROUGH = 256
+#: most rows of the jitter stream drawn at once
+_DRAW_ROWS = 1 << 20
+
+
+def _jitter(seed, node: np.ndarray, pad: float) -> np.ndarray:
+    """Jitter of the lattice nodes ``node`` (sorted flat indices, C order), shape (m, 3) [m].
+
+    Node ``k`` takes row ``k`` of one stream, ``default_rng(seed).uniform(-pad, pad,
+    (total, 3))``: the same numbers whichever nodes are asked for.  Only the rows near
+    the candidates are drawn; the stream skips the rest (``PCG64.advance``: a double is
+    one step), so the cost follows the candidates, not the bounding box.
+    """
+    bitgen = np.random.PCG64(seed)
+    rng = np.random.Generator(bitgen)
+    out = np.empty((len(node), 3))
+    if not len(node):
+        return out
+    cut = np.flatnonzero(np.diff(node) > _DRAW_THROUGH) + 1
+    at = 0   # the stream's row
+    for a, b in zip(np.r_[0, cut], np.r_[cut, len(node)]):
+        while a < b:
+            k0 = int(node[a])
+            e = min(b, int(np.searchsorted(node, k0 + _DRAW_ROWS, side="left")))
+            k1 = int(node[e - 1]) + 1
+            bitgen.advance(3 * (k0 - at))
+            d = rng.uniform(-pad, pad, size=(k1 - k0, 3))
+            out[a:e] = d[node[a:e] - k0]
+            at, a = k1, e
+    return out
 
 
 def _lattice_candidates(p: np.ndarray, t: np.ndarray, start: np.ndarray, s: float, n,
@@ -246,9 +272,10 @@ def _lattice_candidates(p: np.ndarray, t: np.ndarray, start: np.ndarray, s: floa
 
     Node ``i`` (per axis) sits at ``start + i s``, moved by at most ``pad``; it is a
     candidate when that range meets an element's bounding box.  Conservative: a point
-    inside an element is inside its bounding box.  Each box marks a block of nodes
-    through a 3D difference array (8 signed corners, then cumulative sums), so the cost
-    is O(elements + nodes) whatever the element size.
+    inside an element is inside its bounding box.  Each box is one z-interval of nodes
+    per (x, y) column it covers; the intervals of a column are sorted and merged, so
+    the cost follows the elements (about a dozen columns each at the default element
+    size), not the bounding box of the container, and no box-sized array is made.
 
     Parameters
     ----------
@@ -267,7 +294,9 @@ def _lattice_candidates(p: np.ndarray, t: np.ndarray, start: np.ndarray, s: floa
 
     Returns
     -------
-    (n[0], n[1], n[2]) bool
+    (m,) int64
+        Flat indices (C order, as ``np.ravel_multi_index`` with shape ``n``) of the
+        candidate nodes, sorted and unique.
     """
     n = np.asarray(n, dtype=np.int64)
     corners = p[t]
@@ -276,15 +305,25 @@ def _lattice_candidates(p: np.ndarray, t: np.ndarray, start: np.ndarray, s: floa
     i1 = np.floor((corners.max(axis=1) + tol - start) / s).astype(np.int64)
     i0, i1 = np.maximum(i0, 0), np.minimum(i1, n - 1)
     ok = np.all(i0 <= i1, axis=1)
-    i0, i1 = i0[ok], i1[ok] + 1
-    shape = tuple(n + 1)
-    idx, sign = [], []
-    for cx, cy, cz in np.ndindex(2, 2, 2):
-        c = np.stack([(i0, i1)[cx][:, 0], (i0, i1)[cy][:, 1], (i0, i1)[cz][:, 2]])
-        idx.append(np.ravel_multi_index(c, shape))
-        sign.append(np.full(len(i0), (-1.0) ** (cx + cy + cz)))
-    d = np.bincount(np.concatenate(idx), weights=np.concatenate(sign),
-                    minlength=int(np.prod(shape))).reshape(shape).astype(np.int32)
-    for axis in range(3):
-        np.cumsum(d, axis=axis, out=d)
-    return d[:-1, :-1, :-1] > 0
+    i0, i1 = i0[ok], i1[ok]
+    # one z-interval [z0, z1] per element and (x, y) column of its box
+    dy = i1[:, 1] - i0[:, 1] + 1
+    cols = (i1[:, 0] - i0[:, 0] + 1) * dy
+    e = np.repeat(np.arange(len(cols)), cols)
+    q = np.arange(len(e)) - np.repeat(np.cumsum(cols) - cols, cols)
+    col = (i0[e, 0] + q // dy[e]) * n[1] + (i0[e, 1] + q % dy[e])
+    # keys col * B + z grow with the column first (B > n_z + 1: columns never merge);
+    # sorted as one integer, the start's key times L plus the length (np.sort, no argsort)
+    B, L = n[2] + 2, n[2] + 1
+    dz = (i1[:, 2] - i0[:, 2])[e]
+    key = np.sort((col * B + i0[e, 2]) * L + dz)
+    k0 = key // L
+    k1 = np.maximum.accumulate(k0 + key % L)   # the reach of the intervals so far
+    first = np.ones(len(k0), dtype=bool)
+    first[1:] = k0[1:] > k1[:-1] + 1                       # a gap: a new merged interval
+    lo_k = k0[first]
+    hi_k = k1[np.r_[np.flatnonzero(first)[1:] - 1, len(k0) - 1]] if len(k0) else k0
+    length = hi_k - lo_k + 1
+    node_key = np.repeat(lo_k - np.cumsum(length) + length, length) + np.arange(int(length.sum()))
+    c, z = np.divmod(node_key, B)
+    return c * n[2] + z

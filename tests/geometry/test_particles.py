@@ -1,5 +1,6 @@
-"""Seeding: the voxel prefilter keeps exactly the particles the full location test keeps,
-never drops a point inside the mesh, and the seeding scales with the volume."""
+"""Seeding: the element-box prefilter keeps exactly the particles the full location test
+keeps, never drops a point inside the mesh, the jitter is one stream whatever nodes are
+drawn, and the particles are those of a brute-force lattice test."""
 
 import numpy as np
 import pytest
@@ -32,7 +33,7 @@ def test_prefilter_keeps_exactly_the_same_particles(leg, monkeypatch):
     _, scene, c = leg
     fast = seed_particles(c, scene.particles, volume=c.volume)
     monkeypatch.setattr(P, "_lattice_candidates",
-                        lambda p, t, start, s, n, pad: np.ones(tuple(n), dtype=bool))
+                        lambda p, t, start, s, n, pad: np.arange(int(np.prod(n))))
     full = seed_particles(c, scene.particles, volume=c.volume)
     for a, b in zip(fast, full):
         assert np.array_equal(a, b)
@@ -54,7 +55,8 @@ def test_prefilter_never_drops_a_point_inside_and_drops_most_outside(leg, spacin
     _, _, c = leg
     pad = jitter * spacing
     x, start, n = _jittered_lattice(c, spacing, pad, 1)
-    mask = _lattice_candidates(c.p, c.t, start, spacing, n, pad).ravel()
+    mask = np.zeros(int(np.prod(n)), dtype=bool)
+    mask[_lattice_candidates(c.p, c.t, start, spacing, n, pad)] = True
     dropped = np.flatnonzero(~mask)
     sample = np.random.default_rng(3).choice(dropped, size=min(len(dropped), 60_000), replace=False)
     assert not c.locator.locate(x[sample])[2].any()  # nothing the filter drops is inside
@@ -66,7 +68,55 @@ def test_prefilter_on_a_box_keeps_every_node_inside():
     c = mesh_container(femice.default_scene(), mesh_size=0.01)
     x, start, n = _jittered_lattice(c, 0.0021, 0.0003, 2)
     assert np.all((x > c.bounds[0]) & (x < c.bounds[1]))  # every point is in the cube
-    assert _lattice_candidates(c.p, c.t, start, 0.0021, n, 0.0003).all()
+    assert np.array_equal(_lattice_candidates(c.p, c.t, start, 0.0021, n, 0.0003),
+                          np.arange(int(np.prod(n))))
+
+
+@pytest.mark.parametrize("spacing, pad", [(4e-4, 6e-5), (2.5e-4, 0.0), (9e-4, 2e-4)])
+def test_prefilter_is_the_union_of_the_element_boxes(leg, spacing, pad):
+    # the merged z-intervals against every element's box of nodes marked one by one
+    _, _, c = leg
+    lo, hi = c.bounds
+    n = np.floor((hi - lo) / spacing).astype(int)
+    start = lo + 0.5 * ((hi - lo) - (n - 1) * spacing)
+    want = np.zeros(tuple(n), dtype=bool)
+    corners = c.p[c.t]
+    tol = 1e-9 * spacing + pad
+    i0 = np.maximum(np.ceil((corners.min(axis=1) - tol - start) / spacing).astype(int), 0)
+    i1 = np.minimum(np.floor((corners.max(axis=1) + tol - start) / spacing).astype(int), n - 1)
+    for a, b in zip(i0, i1):
+        want[a[0]:b[0] + 1, a[1]:b[1] + 1, a[2]:b[2] + 1] = True
+    got = _lattice_candidates(c.p, c.t, start, spacing, n, pad)
+    assert np.array_equal(got, np.flatnonzero(want))
+
+
+@pytest.mark.parametrize("rows", [1 << 20, 5])
+def test_jitter_of_the_candidates_is_their_rows_of_one_stream(monkeypatch, rows):
+    # nodes with short and long gaps (drawn through or skipped), runs longer than a draw
+    monkeypatch.setattr(P, "_DRAW_ROWS", rows)
+    rng = np.random.default_rng(0)
+    total = 200_000
+    node = np.unique(np.concatenate([rng.choice(total, 3000, replace=False),
+                                     np.arange(1000, 1400), np.arange(150_000, 150_040)]))
+    want = np.random.default_rng(42).uniform(-0.3, 0.3, size=(total, 3))[node]
+    assert np.array_equal(P._jitter(42, node, 0.3), want)
+    assert P._jitter(42, node[:0], 0.3).shape == (0, 3)
+
+
+@pytest.mark.parametrize("spacing", [6e-4, 3.5e-4])
+def test_seeding_keeps_the_brute_force_lattice_points(leg, spacing):
+    # every node of the box jittered from one stream, located and held off the wall
+    # by brute force: seed_particles keeps exactly these points, elements and weights
+    _, scene, c = leg
+    spec = scene.replaced(particles={"spacing": spacing}).particles
+    x, start, n = _jittered_lattice(c, spacing, spec.jitter * spacing, spec.seed)
+    elem, bary, inside = c.locator.locate(x)
+    deep = c.wall_distance(x, upper=1.01 * spec.margin * spacing) >= spec.margin * spacing
+    keep = inside & deep
+    got, s, e, b = seed_particles(c, spec, volume=c.volume)
+    assert s == spacing and keep.sum() > 50
+    assert np.array_equal(got, x[keep]) and np.array_equal(e, elem[keep])
+    assert np.array_equal(b, bary[keep])
 
 
 @pytest.mark.parametrize("chunk, workers", [(7, 1), (64, 1), (1 << 16, 1), (7, 3), (64, 2)])
