@@ -157,10 +157,29 @@ def _cmd_run(args) -> int:
                   f"{nuc['time_s'] / 60:.1f} min; {100 * nuc['slush_fraction']:.0f} % of the "
                   f"water was supercooled and became slush of {100 * nuc['ice_fraction']:.2f} % "
                   "ice (recalescence)")
+        ex = s.get("expansion")
+        if ex:
+            print(expansion_line(ex))
         if not extra:
             print(f"next: femice render {out}   (pictures), paraview --script="
                   f"{out}/open_in_paraview.py, or femice export {out} --to blender")
     return EXIT_OK
+
+
+def expansion_line(ex: dict) -> str:
+    """One line on where the 9 % expansion went (``summary["expansion"]``)."""
+    p = ex["pressure_if_held_pa"] / 1e6
+    lo, hi = (v / 1e6 for v in ex["ice_tensile_strength_pa"])
+    held = (f"enclosed water would reach {p:.0f} MPa if the ice held (ice breaks at "
+            f"{lo:g}-{hi:g} MPa)")
+    if not ex["open_top"]:
+        return f"expansion: the top is closed, all the water froze enclosed: {held}"
+    d = ex["dome"]
+    dome = (f", a dome of {d['volume_m3'] * 1e6:.2f} mL, {d['height_m'] * 1e3:.1f} mm high and "
+            f"{2e3 * d['radius_m']:.0f} mm across" if d else "")
+    return (f"expansion: the top rose {ex['rise_m'] * 1e3:.2f} mm{dome}; "
+            f"{100 * ex['enclosed_m3'] / max(ex['frozen_m3'], 1e-30):.0f} % of the water froze "
+            f"enclosed: {held}")
 
 
 def _output_arg(text: str) -> Path:

@@ -35,6 +35,7 @@ import numpy as np
 from .airfield import cloud_field
 from .geometry.container import Container, container_volume, mesh_container
 from .errors import FemiceError
+from .expansion import expansion
 from .front import DeferredFront, detect_freezing, front_from_history
 from .gas.registry import make_gas_model
 from .geometry.particles import (ICE, MESH_PER_SPACING, Particles, neighbour_graph,
@@ -211,6 +212,8 @@ def run(scene: Scene | str | os.PathLike[str], *,
     timings.update({f"loop_{k}": v for k, v in loop.tl.items()})
     t0 = time.perf_counter()
     g, fld = _finish(scene, container, particles, setup, loop)
+    # model.expansion: where the 9 % went, after the run, from the freeze times
+    exp = expansion(scene, container, particles, setup.graph) if setup.graph is not None else None
     timings["finish"] = time.perf_counter() - t0
     timings["total"] = time.perf_counter() - wall0
     summary = summarise(scene, container, particles, setup.solver, g, fld, timings,
@@ -218,6 +221,8 @@ def run(scene: Scene | str | os.PathLike[str], *,
                         n_rejected=loop.rejected, iterations=loop.iterations)
     if loop.nuc.record is not None:
         summary["nucleation"] = loop.nuc.record
+    if exp is not None:
+        summary["expansion"] = exp.summary()
     warn_if_no_bubbles(scene, summary, particles.front_speed)
     return Result(scene=scene, container=container, particles=particles, state=g.state,
                   bubbles=g.bubbles, field=fld, snapshots=loop.snapshots, summary=summary,
@@ -257,6 +262,7 @@ class _Setup:
     held: np.ndarray | None         #: (n,) bool particles the layer freezes, or None
     gas: object                     #: the gas model (femice.gas)
     history: tuple | None           #: (indptr, indices) of the neighbour graph, "history"
+    graph: tuple | None             #: (indptr, indices), kept for model.expansion
     deferred: DeferredFront | None  #: the centred front estimate, "centred"
 
 
@@ -278,9 +284,10 @@ def _precompute(scene: Scene, container: Container, particles: Particles, elem: 
     method = scene.front_speed_method()
     history = (graph[0], graph[1]) if method == "history" else None
     deferred = DeferredFront(x, graph[0], graph[1]) if method == "centred" else None
+    kept = (graph[0], graph[1]) if scene.model.expansion else None
     del graph  # the model owns what it keeps of it (1M particles: 27M pairs)
     return _Setup(solver=solver, layer=layer, held=held, gas=gas, history=history,
-                  deferred=deferred)
+                  graph=kept, deferred=deferred)
 
 
 class _TimeLoop:

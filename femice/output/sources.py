@@ -114,6 +114,8 @@ def ice_surface(source: str | os.PathLike[str] | Result) -> pyvista.PolyData:
     """The container surface (= the outer surface of the ice) as a triangulated PolyData.
 
     Taken from the container mesh the result holds (``container.vtu``); never meshed again.
+    With ``model.expansion`` and an open top, the top's nodes are raised by the rise and
+    the dome of ``summary["expansion"]`` (:func:`femice.expansion.top_displacement`).
 
     Parameters
     ----------
@@ -125,8 +127,22 @@ def ice_surface(source: str | os.PathLike[str] | Result) -> pyvista.PolyData:
     OutputError
         Not a result folder, or its container file is missing or damaged.
     """
-    c = source.container if _is_result(source) else ResultFolder(source).container()
-    return _polydata(c.p, c.facets)
+    if _is_result(source):
+        c, summary = source.container, source.summary
+    else:
+        rf = ResultFolder(source)
+        c = rf.container()
+        summary = rf.summary() if (rf.path / "summary.json").is_file() else {}
+    p = c.p
+    ex = summary.get("expansion") if isinstance(summary, dict) else None
+    if ex and ex.get("open_top"):   # model.expansion: the top rose, with its dome
+        from ..expansion import top_displacement
+        from ..geometry.files import TAG_CODES
+
+        top = np.unique(c.facets[c.facet_tag == TAG_CODES["top"]])
+        p = p.copy()
+        p[top, 2] += top_displacement(p[top], ex)
+    return _polydata(p, c.facets)
 
 
 def _polydata(points: ArrayLike, tris: ArrayLike) -> pyvista.PolyData:

@@ -237,6 +237,11 @@ class ModelSpec:
                                   "c_water dT / latent_heat (recalescence) and freezes from "
                                   "there; 0 = ice forms at the freezing point (femice/heat/"
                                   "nucleation.py)", unit="K", check=lambda v: 0 <= v <= 40)
+    expansion: bool = _f(False, "the 9 % expansion of the freezing water, after the run: the "
+                                "pressure the enclosed water would reach and, with an open top "
+                                "(container.wall.top = 'open'), the top's rise and the dome of "
+                                "the water that froze enclosed, drawn on the ice's surface "
+                                "(femice/expansion.py)")
     conductivity_from: str = _f("enthalpy", "physical: ice fraction W that blends k per "
                                             "element/cell: enthalpy (a node/cell holding any ice "
                                             "counts as ice: the front's heat flows through ice), "
