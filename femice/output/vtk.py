@@ -1,6 +1,12 @@
-"""VTK XML serialisation of femice's datasets (one function per kind of file) and ParaView
-collections.  Used by :mod:`femice.output.write` and :mod:`femice.output.folder`: VTK
-serialises into memory, :func:`femice.output._atomic.atomic_write` puts the bytes on disk.
+"""femice's datasets (one function per kind of file) and ParaView collections.
+
+Each file's data is built once, as :class:`~femice.output.vtkxml.PolyData`,
+:class:`~femice.output.vtkxml.ImageData` (written without VTK) or a ``meshio.Mesh``
+(:class:`~femice.output.vtu.VtuWriter`); the same objects give the pyvista datasets of a
+Result in memory.  :func:`vtk_bytes` serialises a VTK dataset with VTK's own writer
+(kept for callers that have one).  Used by :mod:`femice.output.write` and
+:mod:`femice.output.folder`; :func:`femice.output._atomic.atomic_write` puts the bytes on
+disk.
 """
 
 from __future__ import annotations
@@ -14,8 +20,10 @@ import numpy as np
 from ._atomic import atomic_write
 from ..bubbles import Bubbles
 from ..errors import OutputError
+from .vtkxml import ImageData, PolyData
 
 __all__ = ["vtk_bytes", "write_pvd", "read_pvd", "particles_polydata", "bubbles_polydata",
+           "particles_data", "bubbles_data", "field_image", "container_mesh",
            "bubble_centres", "bubble_paths",
            "field_imagedata", "container_grid", "mesh_frame", "frame_bubbles"]
 
@@ -130,44 +138,19 @@ def read_pvd(path: str | os.PathLike[str]) -> list[tuple[float, Path]]:
 # --------------------------------------------------------------------------- #
 # datasets (one function per kind of file)
 # --------------------------------------------------------------------------- #
-def _vtk_array(name, a):
-    from vtk.util.numpy_support import numpy_to_vtk
-
-    a = np.ascontiguousarray(a)
-    arr = numpy_to_vtk(a.reshape(len(a), -1) if a.ndim > 1 else a, deep=True)
-    arr.SetName(name)
-    return arr
-
-
 def _polydata(points, arrays: dict):
     """PolyData of points (n, 3) with point arrays; n may be 0 (arrays keep their widths)."""
-    import pyvista as pv
-    import vtk
-
-    pts = np.asarray(points, dtype=np.float64).reshape(-1, 3)
-    pd = vtk.vtkPolyData()
-    vp = vtk.vtkPoints()
-    vp.SetDataTypeToDouble()
-    if len(pts):
-        vp.SetData(_vtk_array("Points", pts))
-    pd.SetPoints(vp)
-    for name, a in arrays.items():
-        a = np.asarray(a)
-        if len(a):
-            pd.GetPointData().AddArray(_vtk_array(name, a))
-        else:  # numpy_to_vtk refuses empty arrays: make one of the right type and width
-            from vtk.util.numpy_support import get_vtk_array_type
-
-            arr = vtk.vtkDataArray.CreateDataArray(get_vtk_array_type(a.dtype))
-            arr.SetNumberOfComponents(int(np.prod(a.shape[1:])) if a.ndim > 1 else 1)
-            arr.SetName(name)
-            pd.GetPointData().AddArray(arr)
-    return pv.wrap(pd)
+    return PolyData(points, dict(arrays)).to_pyvista()
 
 
-def particles_polydata(x, *, phase, state, air, temperature, freeze_time, direction,
-                       particle_volume, front_speed=None):
-    """Particles (n, 3) as VTK points with their attributes (arrays of length n)."""
+def particles_polydata(x, **arrays):
+    """:func:`particles_data` as a ``pyvista.PolyData``."""
+    return particles_data(x, **arrays).to_pyvista()
+
+
+def particles_data(x, *, phase, state, air, temperature, freeze_time, direction,
+                   particle_volume, front_speed=None) -> PolyData:
+    """Particles (n, 3) as points with their attributes (arrays of length n): ``particles.vtp``."""
     arrays = {"phase": np.asarray(phase, dtype=np.int8),
               "state": np.asarray(state, dtype=np.int8),
               "air": np.asarray(air, dtype=np.float64),
@@ -177,11 +160,16 @@ def particles_polydata(x, *, phase, state, air, temperature, freeze_time, direct
               "direction": np.asarray(direction, dtype=np.float64)}
     if front_speed is not None:
         arrays["front_speed"] = np.asarray(front_speed, dtype=np.float64)
-    return _polydata(x, arrays)
+    return PolyData(x, arrays)
 
 
 def bubbles_polydata(b: Bubbles):
-    """Bubbles as VTK points and polylines, the same arrays whether there are bubbles or not.
+    """:func:`bubbles_data` as a ``pyvista.PolyData``."""
+    return bubbles_data(b).to_pyvista()
+
+
+def bubbles_data(b: Bubbles) -> PolyData:
+    """Bubbles as points and polylines, the same arrays whether there are bubbles or not.
 
     The first ``n`` points are the bubbles' centres, with ``tensor`` (9 components,
     R diag(axes) R^T: ParaView's Tensor Glyph with a Sphere glyph and Scale Factor 2 draws
@@ -197,8 +185,6 @@ def bubbles_polydata(b: Bubbles):
     these points and their ``bubble`` array names the bubble they belong to (-1 on the
     centres).  Field data ``n_bubbles`` = n.
     """
-    import vtk
-
     from ..bubble_geometry import polylines
 
     n = b.n
@@ -217,7 +203,7 @@ def bubbles_polydata(b: Bubbles):
         return np.concatenate([a, z]) if len(a) or k else a
 
     owner = np.repeat(np.arange(n), np.diff(off)) if n else np.zeros(0, np.int64)
-    pd = _polydata(np.concatenate([np.asarray(b.center, float).reshape(n, 3), pts]), {
+    pd = PolyData(np.concatenate([np.asarray(b.center, float).reshape(n, 3), pts]), {
         "tensor": pad(b.tensor().reshape(n, 9) if n else np.zeros((0, 9))),
         "axes": pad(np.asarray(b.axes, np.float64).reshape(n, 3)),
         "rotation": pad(np.asarray(b.rotation, np.float64).reshape(n, 9)),
@@ -234,18 +220,8 @@ def bubbles_polydata(b: Bubbles):
             "bubble": np.concatenate([np.full(n, -1, np.int64), owner.astype(np.int64)])})})
     if not k:       # ellipsoids alone: one point per bubble, as before polylines
         return pd
-    if n and len(pts):
-        cells = np.concatenate([np.concatenate([[hi - lo], np.arange(lo, hi) + n])
-                                for lo, hi in zip(off[:-1].tolist(), off[1:].tolist())])
-        ca = vtk.vtkCellArray()
-        from vtk.util.numpy_support import numpy_to_vtkIdTypeArray
-
-        ca.ImportLegacyFormat(numpy_to_vtkIdTypeArray(cells.astype(np.int64), deep=True))
-        pd.SetLines(ca)
-    nb = vtk.vtkIntArray()
-    nb.SetName("n_bubbles")
-    nb.InsertNextValue(int(n))
-    pd.GetFieldData().AddArray(nb)
+    pd.lines = (off.astype(np.int64), np.arange(k, dtype=np.int64) + n)
+    pd.field_data = {"n_bubbles": np.array([n], np.int32)}
     return pd
 
 
@@ -289,14 +265,29 @@ def bubble_paths(pd):
 
 
 def field_imagedata(field):
-    """The dissolved-air field as ImageData; its points are the voxel centres."""
-    import pyvista as pv
+    """:func:`field_image` as a ``pyvista.ImageData``."""
+    return field_image(field).to_pyvista()
 
-    g = pv.ImageData(dimensions=field.shape, spacing=(field.spacing,) * 3,
-                     origin=tuple(field.origin))
-    g.point_data["density"] = np.asarray(field.density).ravel(order="F")
-    g.point_data["micro_radius"] = np.asarray(field.micro_radius).ravel(order="F")
-    return g
+
+def field_image(field) -> ImageData:
+    """The dissolved-air field as ImageData (``airfield.vti``); its points are the voxel centres."""
+    return ImageData(tuple(int(v) for v in field.shape), tuple(float(v) for v in field.origin),
+                     float(field.spacing),
+                     {"density": np.asarray(field.density).ravel(order="F"),
+                      "micro_radius": np.asarray(field.micro_radius).ravel(order="F")})
+
+
+def container_mesh(c, point_data: dict | None = None):
+    """The container as a ``meshio.Mesh``: tetrahedra and tagged wall triangles (cell data
+    ``tag``: -1 tetrahedra, 0 bottom, 1 top, 2 side): ``container.vtu``."""
+    import meshio
+
+    tag = np.concatenate([np.full(c.n_elements, _TAG_TET, np.int8),
+                          np.asarray(c.facet_tag, np.int8)])
+    return meshio.Mesh(np.asarray(c.p, np.float64),
+                       [("tetra", np.asarray(c.t)), ("triangle", np.asarray(c.facets))],
+                       point_data=point_data or {},
+                       cell_data={"tag": [tag[:c.n_elements], tag[c.n_elements:]]})
 
 
 def container_grid(c):
@@ -370,18 +361,11 @@ def result_multiblock(result):
 
 def result_meshio(result):
     """``meshio.Mesh`` of a Result's container (see :meth:`femice.result.Result.to_meshio`)."""
-    import meshio
-
     c = result.container
-    tag = np.concatenate([np.full(c.n_elements, _TAG_TET, np.int8),
-                          np.asarray(c.facet_tag, np.int8)])
     point_data = {}
     if result.snapshots and np.shape(result.snapshots[-1].temperature_nodes) == (c.n_nodes,):
         point_data["temperature"] = np.asarray(result.snapshots[-1].temperature_nodes, float)
-    return meshio.Mesh(np.asarray(c.p, np.float64),
-                       [("tetra", np.asarray(c.t)), ("triangle", np.asarray(c.facets))],
-                       point_data=point_data,
-                       cell_data={"tag": [tag[:c.n_elements], tag[c.n_elements:]]})
+    return container_mesh(c, point_data)
 
 
 def plot_result(result, **show):

@@ -18,8 +18,8 @@ import numpy as np
 from ._atomic import atomic_write, os_error_text
 from ._written import MANIFEST
 from .folder import _LAYOUT, FORMAT
-from .vtk import (bubbles_polydata, container_grid, field_imagedata, frame_bubbles, mesh_frame,
-                  particles_polydata, vtk_bytes, write_pvd)
+from .vtk import (bubbles_data, container_mesh, field_image, frame_bubbles, mesh_frame,
+                  particles_data, write_pvd)
 from ..errors import OutputError
 
 __all__ = ["write_layout", "container_copy_name", "paraview_script", "json_default"]
@@ -81,12 +81,17 @@ class _Files:
     the order written (the manifest's ``files``)."""
 
     def __init__(self, out: Path):
+        from .vtkxml import AppendedArrays
+
         self.out = out
         self.files: dict[str, dict] = {}
+        #: the VTK XML arrays of every .vtp/.vti file (LZ4, appended); an array that
+        #: repeats (the particles' positions in every frame) is compressed once
+        self.enc = AppendedArrays()
 
     def put(self, name: str, data) -> None:
-        """Write ``data`` (bytes, or a VTK dataset to serialise) to ``out/name``."""
-        data = data if isinstance(data, bytes) else vtk_bytes(data)
+        """Write ``data`` (bytes, or a :mod:`femice.output.vtkxml` dataset) to ``out/name``."""
+        data = data if isinstance(data, bytes) else data.to_bytes(self.enc)
         atomic_write(self.out / name, data)
         self.files[name] = {"bytes": len(data), "crc32": zlib.crc32(data)}
 
@@ -139,7 +144,7 @@ def _write_frames(w: _Files, result, snaps) -> tuple[dict, list]:
         state, b = frame_bubbles(result, snap)
         w.put(f"frames/particles_{k:04d}.vtp", _frame_particles(result.particles, snap, state))
         series["particles"].append((snap.time, f"frames/particles_{k:04d}.vtp"))
-        w.put(f"frames/bubbles_{k:04d}.vtp", bubbles_polydata(b))
+        w.put(f"frames/bubbles_{k:04d}.vtp", bubbles_data(b))
         series["bubbles"].append((snap.time, f"frames/bubbles_{k:04d}.vtp"))
     return series, frame_of
 
@@ -148,7 +153,7 @@ def _frame_particles(p, snap, state):
     """The particles of one frame: the snapshot's phase, air and temperature; freeze time,
     direction and front speed where frozen."""
     ice = snap.phase.astype(bool)
-    return particles_polydata(
+    return particles_data(
         p.x, phase=snap.phase, state=state, air=snap.air, temperature=snap.temperature,
         freeze_time=np.where(ice, p.freeze_time, np.nan),
         direction=np.where(ice[:, None], p.direction, 0.0), particle_volume=p.volume,
@@ -160,11 +165,11 @@ def _write_final_state(w: _Files, result, series: dict, snaps) -> None:
     of the particles and bubbles series), and the ParaView collections of the series."""
     p = result.particles
     t_end = float(result.summary["simulated_time_s"])
-    w.put("particles.vtp", particles_polydata(
+    w.put("particles.vtp", particles_data(
         p.x, phase=p.phase, state=result.state, air=p.air, temperature=p.temperature,
         freeze_time=p.freeze_time, direction=p.direction, particle_volume=p.volume,
         front_speed=p.front_speed))
-    w.put("bubbles.vtp", bubbles_polydata(result.bubbles))
+    w.put("bubbles.vtp", bubbles_data(result.bubbles))
     if not snaps:
         series["particles"] = [(t_end, "particles.vtp")]
         series["bubbles"] = [(t_end, "bubbles.vtp")]
@@ -175,15 +180,17 @@ def _write_final_state(w: _Files, result, series: dict, snaps) -> None:
 
 def _write_field(w: _Files, f) -> dict:
     """``airfield.vti``; returns the manifest's ``meta.field``."""
-    w.put("airfield.vti", field_imagedata(f))
+    w.put("airfield.vti", field_image(f))
     return {"shape": [int(v) for v in f.shape], "origin": [float(v) for v in f.origin],
             "spacing": float(f.spacing), "radius": float(f.radius)}
 
 
 def _write_container(w: _Files, c) -> dict:
-    """``container.vtu`` (zlib: meshio reads it too); returns the manifest's
-    ``meta.container``."""
-    w.put("container.vtu", vtk_bytes(container_grid(c), compressor="zlib"))  # meshio too
+    """``container.vtu`` (meshio's layout: meshio and scikit-fem read it too); returns the
+    manifest's ``meta.container``."""
+    from .vtu import VtuWriter
+
+    w.put("container.vtu", VtuWriter().to_bytes(container_mesh(c)))
     return {"volume_m3": float(c.volume), "t_dtype": str(c.t.dtype),
             "facets_dtype": str(c.facets.dtype),
             "facet_tag_dtype": str(np.asarray(c.facet_tag).dtype)}
