@@ -31,7 +31,8 @@ from femice.heat.walls import wall_conditions
 
 ROOT = Path(__file__).resolve().parent.parent
 RESULTS = Path(__file__).resolve().parent / "results"
-SAMPLES = ("polypropylene_tray_cell", "silicone_tray_cell", "forced_air_tray_cell", "steel_tin")
+SAMPLES = ("polypropylene_tray_cell", "silicone_tray_cell", "forced_air_tray_cell", "steel_tin",
+           "glass_shelf_tray_cell")
 HOUSEHOLD_H = {"plastic tray": 3.0, "steel tray": 3.0, "silicone tray": 4.5,
                "silicone tray, lid": 6.0, "standard tray (range)": [3.0, 4.0]}
 

@@ -186,7 +186,7 @@ def held_walls(scene, spacing: float) -> tuple[tuple[str, float], ...]:
     k = m.k_water if m.kind == "physical" else m.alpha_water * m.heat_capacity
     out = []
     for tag in BOUNDARY_TAGS:
-        if scene.freezer.boundary(tag).type == "still_air":
+        if scene.freezer.boundary(tag).type in ("still_air", "shelf"):
             continue
         c = wall_condition(scene, tag)
         if c.type == "dirichlet":

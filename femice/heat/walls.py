@@ -33,6 +33,26 @@ The correlations are applied outside their stated ranges too (small containers r
 outer surface: the container's material, or water where the top is open (0.96; Incropera
 Table A.11, water 0.96, ice 0.97).  ``h`` is evaluated once, at ``T_s = T_f``.
 
+**A solid shelf** (``freezer.bottom.type = "shelf"``, ``shelf`` glass, steel or aluminium,
+``shelf_thickness`` ``t``).  The container stands on a plate that takes the bottom's heat
+over the footprint (area ``A``, as a disc of radius ``a = sqrt(A / pi)``) and gives it to
+the still air on both its faces, under the footprint and around it.  Around it the plate is
+an infinite annular fin of conductivity ``k``, both faces losing heat with
+``h_f = h_up + h_down`` (the still-air coefficients above of a plate facing up and down,
+with the shelf's emissivity, ``L`` the bottom's), whose base takes
+``2 pi a k t m theta_a K1(m a) / K0(m a)``, ``m = sqrt(h_f / (k t))`` (Incropera et al.
+2007, Sec. 3.6.3, the annular fin of Eq. 3.93 with its tip at infinity); under the
+footprint the plate, at the bottom's temperature across its thickness, loses
+``h_down A theta_a``.  So the shelf acts on the bottom as
+
+.. math::
+
+    h_{shelf} = h_{down} + \frac{2 \pi a k t m}{A} \frac{K_1(m a)}{K_0(m a)},
+
+in series with the container's wall (below).  The contact between the container and the
+shelf is taken as perfect (a rough contact's air gap of 10-50 um adds 4e-4 to 2e-3
+m^2 K/W, against about 0.02 for ``1/h_shelf``).  A wire shelf is ``still_air``.
+
 **The container's wall** (``container.wall``).  A wall of thickness ``t`` and conductivity
 ``k_wall`` adds its conduction resistance in series: ``1/h_eff = 1/h + t/k_wall`` on a Robin
 (or still-air) part, and a Dirichlet part (the wall's outside held at the freezer
@@ -51,7 +71,7 @@ from dataclasses import dataclass
 import numpy as np
 
 __all__ = ["MATERIALS", "WallCondition", "wall_conditions", "wall_condition", "still_air_h",
-           "air_properties", "tag_lengths"]
+           "shelf_h", "air_properties", "tag_lengths"]
 
 SIGMA = 5.670374419e-8   #: Stefan-Boltzmann constant [W/(m^2 K^4)] (CODATA 2018)
 G = 9.80665              #: standard gravity [m/s^2]
@@ -124,14 +144,52 @@ def still_air_h(tag: str, length: float, *, surface: float, air: float,
     return h_conv, h_rad
 
 
+def shelf_h(area: float, length: float, *, material: str, thickness: float, surface: float,
+            air: float) -> dict:
+    """The shelf's coefficient on the bottom it carries [W/(m^2 K)] (module notes), and its parts.
+
+    Parameters
+    ----------
+    area : float
+        The container's footprint ``A`` [m^2].
+    length : float
+        Characteristic length of the shelf's faces for :func:`still_air_h` [m].
+    material : str
+        A key of :data:`MATERIALS`.
+    thickness : float
+        ``t`` [m].
+    surface, air : float
+        The shelf's temperature (the bottom's) and the air's [C].
+
+    Returns
+    -------
+    dict
+        ``h_shelf`` (the sum), ``h_under`` (the face under the footprint), ``h_fin`` (the
+        plate around it, per footprint area), ``fin_length`` ``1/m`` [m].
+    """
+    from scipy.special import k0, k1
+
+    k, eps = MATERIALS[material][:2]
+    h_up = sum(still_air_h("top", length, surface=surface, air=air, emissivity=eps))
+    h_down = sum(still_air_h("bottom", length, surface=surface, air=air, emissivity=eps))
+    a = math.sqrt(area / math.pi)
+    m = math.sqrt((h_up + h_down) / (k * thickness))
+    fin = 2 * math.pi * a * k * thickness * m * float(k1(m * a) / k0(m * a)) / area
+    return {"h_shelf": h_down + fin, "h_under": h_down, "h_fin": fin, "fin_length": 1.0 / m}
+
+
 def tag_lengths(container) -> dict:
     """Characteristic lengths [m] of the container's tagged walls (:func:`still_air_h`): the
     height of the container for ``side``, area / perimeter of the ``top`` and ``bottom``
-    facets (the perimeter: edges that belong to one facet of the tag only)."""
+    facets (the perimeter: edges that belong to one facet of the tag only); and
+    ``bottom_area``, the bottom's horizontal area [m^2] (:func:`shelf_h`)."""
     from ..scene import BOUNDARY_TAGS
 
-    area, _, _ = container.facet_geometry()
-    out = {"side": float(container.bounds[1, 2] - container.bounds[0, 2])}
+    area, normal, _ = container.facet_geometry()
+    out = {"side": float(container.bounds[1, 2] - container.bounds[0, 2]),
+           # the footprint a shelf carries: the bottom's area seen from below
+           "bottom_area": float((area * np.abs(normal[:, 2]))[
+               container.facet_tag == BOUNDARY_TAGS.index("bottom")].sum())}
     for code, tag in enumerate(BOUNDARY_TAGS):
         if tag == "side":
             continue
@@ -187,13 +245,13 @@ def wall_conditions(scene, container=None) -> dict:
     from ..scene import BOUNDARY_TAGS
 
     lengths = tag_lengths(container) if container is not None and any(
-        scene.freezer.boundary(t).type == "still_air" for t in BOUNDARY_TAGS) else None
+        scene.freezer.boundary(t).type in ("still_air", "shelf") for t in BOUNDARY_TAGS) else None
     return {tag: wall_condition(scene, tag, lengths) for tag in BOUNDARY_TAGS}
 
 
 def wall_condition(scene, tag: str, lengths: dict | None = None) -> WallCondition:
     """The :class:`WallCondition` of one part ``tag``; ``lengths``: :func:`tag_lengths` of the
-    container, needed where the part is ``still_air``."""
+    container, needed where the part is ``still_air`` or ``shelf``."""
     wall = scene.container.wall
     k_wall, eps_wall = (MATERIALS[wall.material][:2] if wall.material != "none"
                         else (math.inf, WATER_EMISSIVITY))
@@ -208,9 +266,15 @@ def wall_condition(scene, tag: str, lengths: dict | None = None) -> WallConditio
     if b.type == "dirichlet":
         return (WallCondition("robin", 1.0 / r_wall, T, detail) if walled
                 else WallCondition("dirichlet", 0.0, T, detail))
-    if b.type == "still_air":
-        if lengths is None:
-            raise ValueError(f"freezer.{tag}.type = 'still_air' needs the container's geometry")
+    if b.type in ("still_air", "shelf") and lengths is None:
+        raise ValueError(f"freezer.{tag}.type = {b.type!r} needs the container's geometry")
+    if b.type == "shelf":
+        sh = shelf_h(lengths["bottom_area"], lengths.get(tag, lengths["side"]),
+                     material=b.shelf, thickness=b.shelf_thickness,
+                     surface=scene.model.freezing_point, air=T)
+        h_air = sh["h_shelf"]
+        detail.update(sh)
+    elif b.type == "still_air":
         h_conv, h_rad = still_air_h(tag, lengths.get(tag, lengths["side"]),
                                     surface=scene.model.freezing_point, air=T,
                                     emissivity=eps_wall if walled else WATER_EMISSIVITY)

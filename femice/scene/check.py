@@ -165,6 +165,10 @@ def check_consistency(s) -> None:
         if s.freezer.wall_temperature(tag) >= s.model.freezing_point:
             raise SceneError(f"freezer.{tag}.temperature: must be below the freezing point "
                              f"{s.model.freezing_point} C, got {s.freezer.wall_temperature(tag)}")
+    for tag in ("top", "side"):
+        if s.freezer.boundary(tag).type == "shelf":
+            raise SceneError(f"freezer.{tag}.type = 'shelf': a shelf is under the container; "
+                             "expected it on freezer.bottom only")
     if all(s.freezer.boundary(t).type == "insulated"
            or (s.freezer.boundary(t).type == "robin" and s.freezer.boundary(t).h == 0)
            for t in BOUNDARY_TAGS):

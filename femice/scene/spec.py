@@ -159,13 +159,21 @@ class BoundarySpec:
     type: str = _f("dirichlet", "dirichlet (wall at the freezer temperature), robin "
                                 "(air at the freezer temperature with heat transfer coefficient h), "
                                 "still_air (h from natural convection and radiation in the "
-                                "freezer's still air: femice/heat/walls.py) or insulated",
-                   check=lambda v: v in ("dirichlet", "robin", "still_air", "insulated"))
+                                "freezer's still air: femice/heat/walls.py), shelf (bottom only: "
+                                "standing on a solid shelf that spreads the heat to the still air "
+                                "on both its faces, a fin) or insulated",
+                   check=lambda v: v in ("dirichlet", "robin", "still_air", "shelf", "insulated"))
     h: float = _f(10.0, "heat transfer coefficient for type = robin", unit="W/(m^2 K)",
                   check=_nonneg)
     temperature: float = _f(math.nan, "temperature of this wall or its air; default: the freezer "
                                       "temperature", unit="C",
                             check=lambda v: math.isnan(v) or v < 0)
+    shelf: str = _f("glass", "for type = shelf: the shelf's material, glass, steel or aluminium "
+                             "(conductivity and emissivity from femice/heat/walls.py)",
+                    check=lambda v: v in ("glass", "steel", "aluminium"))
+    shelf_thickness: float = _f(0.004, "for type = shelf: the shelf's thickness (household glass "
+                                       "shelves: 4-5 mm)", unit="m",
+                                check=lambda v: 1e-4 <= v <= 0.05)
 
 
 @dataclass(frozen=True)

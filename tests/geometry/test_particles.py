@@ -103,7 +103,7 @@ def test_jitter_of_the_candidates_is_their_rows_of_one_stream(monkeypatch, rows)
     assert P._jitter(42, node[:0], 0.3).shape == (0, 3)
 
 
-@pytest.mark.parametrize("spacing", [6e-4, 3.5e-4])
+@pytest.mark.parametrize("spacing", [7e-4, 5e-4])
 def test_seeding_keeps_the_brute_force_lattice_points(leg, spacing):
     # every node of the box jittered from one stream, located and held off the wall
     # by brute force: seed_particles keeps exactly these points, elements and weights

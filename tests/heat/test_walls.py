@@ -83,3 +83,61 @@ def test_an_open_tray_freezes_from_the_top_and_its_core_ends_low():
     assert last < 0.45 * (z.max() - z.min()) + z.min()
     c = wall_conditions(scene, r.container)
     assert c["top"].h > c["bottom"].h and c["side"].type == "insulated"
+
+
+def _fin_flux_fd(a, m, n=20000):
+    """Heat into an annular fin of unit k t per unit base temperature: theta'' + theta'/r
+    = m^2 theta on [a, a + 25/m], theta(a) = 1, theta(end) = 0, by second-order finite
+    differences (scipy's banded solver), -2 pi a theta'(a)."""
+    from scipy.linalg import solve_banded
+
+    r = np.linspace(a, a + 25.0 / m, n)
+    h = r[1] - r[0]
+    ri = r[1:-1]
+    lower, diag, upper = 1 / h**2 - 1 / (2 * h * ri), -2 / h**2 - m * m, 1 / h**2 + 1 / (2 * h * ri)
+    ab = np.zeros((3, n - 2))
+    ab[0, 1:], ab[1], ab[2, :-1] = upper[:-1], diag, lower[1:]
+    rhs = np.zeros(n - 2)
+    rhs[0] = -lower[0]                  # theta(a) = 1
+    th = np.r_[1.0, solve_banded((1, 1), ab, rhs), 0.0]
+    dth = (-3 * th[0] + 4 * th[1] - th[2]) / (2 * h)
+    return -2 * np.pi * a * dth
+
+
+@pytest.mark.parametrize("material, t", [("glass", 0.004), ("steel", 0.001)])
+def test_the_shelf_is_a_fin_as_a_finite_difference_solution_says(material, t):
+    from femice.heat.walls import shelf_h
+
+    area = 9e-4
+    sh = shelf_h(area, 0.0075, material=material, thickness=t, surface=0.0, air=-18.0)
+    k = MATERIALS[material][0]
+    m = 1.0 / sh["fin_length"]
+    want = k * t * _fin_flux_fd(np.sqrt(area / np.pi), m) / area
+    assert sh["h_fin"] == pytest.approx(want, rel=2e-3)
+    assert sh["h_shelf"] == pytest.approx(sh["h_under"] + sh["h_fin"])
+    # the plate's underside alone is the still air's plate facing down
+    assert sh["h_under"] == pytest.approx(sum(still_air_h(
+        "bottom", 0.0075, surface=0.0, air=-18.0, emissivity=MATERIALS[material][1])))
+
+
+def test_a_shelf_takes_more_heat_than_still_air_and_tends_to_it_as_it_thins():
+    from femice.heat.walls import shelf_h
+
+    kw = dict(material="glass", surface=0.0, air=-18.0)
+    h = [shelf_h(9e-4, 0.0075, thickness=t, **kw)["h_shelf"] for t in (1e-4, 1e-3, 4e-3, 1e-2)]
+    assert np.all(np.diff(h) > 0)                          # a thicker plate spreads more
+    under = shelf_h(9e-4, 0.0075, thickness=4e-3, **kw)["h_under"]
+    assert h[0] < 2 * under < h[2]                         # a foil adds little; 4 mm a lot
+    # per footprint area the rim's share falls as the footprint grows (~ 1/a)
+    fins = [shelf_h(A, 0.0075, thickness=4e-3, **kw)["h_fin"] for A in (1e-4, 1e-3, 1e-2)]
+    assert np.all(np.diff(fins) < 0)
+    scene = femice.load_scene(ROOT / "meshes/freezers/polypropylene_tray_cell.toml")
+    c = mesh_container(scene, mesh_size=0.004)
+    wire = wall_conditions(scene, c)["bottom"]
+    glass = wall_conditions(scene.replaced(freezer={"bottom": {"type": "shelf"}}), c)["bottom"]
+    assert 3 * wire.h < glass.h < 1 / glass.detail["wall_resistance"]
+
+
+def test_a_shelf_on_top_is_one_line_naming_the_key():
+    with pytest.raises(femice.SceneError, match=r"freezer\.top\.type = 'shelf'"):
+        femice.default_scene().replaced(freezer={"top": {"type": "shelf"}})
