@@ -133,7 +133,8 @@ class Expansion:
         ``centre_m`` (x, y), ``radius_m``, ``height_m``, ``volume_m3`` of the dome (3);
         None when nothing froze enclosed or the top is closed.
     enclosed_from_s : float
-        Freeze time of the first particle that froze enclosed [s] (NaN if none).
+        Freeze time of the first particle that froze enclosed [s] (NaN if none; None in
+        :meth:`summary`).
     pressure_pa : float
         Pressure the enclosed water would reach if the shell held, Eq. (4) [Pa].
     """
@@ -154,7 +155,8 @@ class Expansion:
                 "open_m3": self.open_m3, "enclosed_m3": self.enclosed_m3,
                 "expansion_m3": BETA * self.frozen_m3, "rise_m": self.rise_m,
                 "top_area_m2": self.top_area_m2, "dome": self.dome,
-                "enclosed_from_s": self.enclosed_from_s,
+                "enclosed_from_s": (None if math.isnan(self.enclosed_from_s)
+                                    else self.enclosed_from_s),
                 "pressure_if_held_pa": self.pressure_pa,
                 "ice_tensile_strength_pa": list(ICE_TENSILE_STRENGTH)}
 

@@ -52,16 +52,18 @@ class _Arrays:
         count = f' NumberOfTuples="{len(data)}"' if tuples else ""
         return data, f'type="{VTK_TYPE[data.dtype]}" Name="{name}"{comps}{count}'
 
-    def _packed(self, name: str, data: np.ndarray, pack):
+    def _packed(self, name: str, data: np.ndarray, pack, *, keep: bool = True):
         """``pack(raw, blocks)`` of the array's bytes in blocks of :data:`BLOCK`, or what it
-        gave the last time it saw the same name, type, shape and bytes."""
+        gave the last time it saw the same name, type, shape and bytes (``keep``: remember
+        this one for the next time)."""
         raw = np.ascontiguousarray(data).tobytes()
         key = (name, data.dtype.str, data.shape)
         hit = self._seen.get(key)
         if hit is not None and hit[0] == raw:
             return hit[1]
         value = pack(raw, [raw[k:k + BLOCK] for k in range(0, len(raw), BLOCK)])
-        self._seen[key] = (raw, value)
+        if keep:
+            self._seen[key] = (raw, value)
         return value
 
 
@@ -109,14 +111,18 @@ class AppendedArrays(_Arrays):
     """``<DataArray format="appended">`` elements and their raw data, LZ4 blocks (VTK's
     ``vtkLZ4DataCompressor``: a raw LZ4 block each, sizes in a UInt64 header).
 
-    One object serves all the files of a folder: :meth:`start` begins a file; an array of
-    the same name, type, shape and bytes as the last one seen under that name is not
-    compressed again.  LZ4 runs at about 1 GB/s here, so the blocks are compressed in
-    order on one thread (a thread per block cost more than the compression).
+    One object serves all the files of a folder: :meth:`start` begins a file.  The arrays
+    named in ``repeated`` (default the points, the same in every frame) are remembered:
+    one with the same name, type, shape and bytes as the last one seen under that name is
+    not compressed again; the others are not kept (a frame's data changes, and keeping it
+    would hold a copy of every array until the folder is written).  LZ4 runs at about
+    1 GB/s here, so the blocks are compressed in order on one thread (a thread per block
+    cost more than the compression).
     """
 
-    def __init__(self):
+    def __init__(self, repeated: tuple[str, ...] = ("Points",)):
         super().__init__()
+        self.repeated = frozenset(repeated)
         self.start()
 
     def start(self) -> None:
@@ -127,7 +133,7 @@ class AppendedArrays(_Arrays):
     def array(self, name: str, data: np.ndarray, *, tuples: bool = False) -> str:
         """One ``<DataArray>`` element; its data goes to the file's appended section."""
         data, attributes = self._attributes(name, data, tuples)
-        blob = self._packed(name, data, _lz4)
+        blob = self._packed(name, data, _lz4, keep=name in self.repeated)
         head = f'<DataArray {attributes} format="appended" offset="{self.offset}"/>\n'
         self.parts.append(blob)
         self.offset += len(blob)
