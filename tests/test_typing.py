@@ -219,6 +219,7 @@ def mypy_run():
     return errors, output, took
 
 
+@pytest.mark.slow   # mypy takes 8-14 s: the quick suite keeps its 2 minutes; .ci/run runs it
 def test_mypy_strict_on_usage(mypy_run):
     """``mypy --strict`` on tests/typecheck/use_public_api.py: every public function and
     method called as the docs call it, its result used as the annotations say (a call to
@@ -227,6 +228,7 @@ def test_mypy_strict_on_usage(mypy_run):
     assert errors["use_public_api.py"] == [], output
 
 
+@pytest.mark.slow
 def test_mypy_strict_on_output_usage(mypy_run):
     """``mypy --strict`` on tests/typecheck/use_output_api.py: :class:`femice.ResultFolder`
     and every public function of :mod:`femice.export` called as docs/api.md,
