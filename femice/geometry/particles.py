@@ -272,10 +272,16 @@ def _lattice_candidates(p: np.ndarray, t: np.ndarray, start: np.ndarray, s: floa
 
     Node ``i`` (per axis) sits at ``start + i s``, moved by at most ``pad``; it is a
     candidate when that range meets an element's bounding box.  Conservative: a point
-    inside an element is inside its bounding box.  Each box is one z-interval of nodes
-    per (x, y) column it covers; the intervals of a column are sorted and merged, so
-    the cost follows the elements (about a dozen columns each at the default element
-    size), not the bounding box of the container, and no box-sized array is made.
+    inside an element is inside its bounding box.  Two exact ways, the cheaper one for
+    the shape (the same nodes either way, ``tests/geometry/test_particles.py``):
+
+    * a container that fills much of its bounding box: a difference array over the box
+      (each element box marks its block through 8 signed corners, then cumulative sums),
+      O(box nodes);
+    * a thin one (the box's nodes more than :data:`_DENSE_PER_COLUMN` times the element
+      columns): each element box is one z-interval of nodes per (x, y) column it covers,
+      and the intervals of a column are sorted and merged, O(element columns), without a
+      box-sized array.
 
     Parameters
     ----------
@@ -306,6 +312,35 @@ def _lattice_candidates(p: np.ndarray, t: np.ndarray, start: np.ndarray, s: floa
     i0, i1 = np.maximum(i0, 0), np.minimum(i1, n - 1)
     ok = np.all(i0 <= i1, axis=1)
     i0, i1 = i0[ok], i1[ok]
+    columns = int(((i1[:, 0] - i0[:, 0] + 1) * (i1[:, 1] - i0[:, 1] + 1)).sum())
+    if int(np.prod(n)) <= _DENSE_PER_COLUMN * columns:
+        return _candidates_dense(i0, i1, n)
+    return _candidates_merged(i0, i1, n)
+
+
+#: box nodes per element column above which the candidates are merged intervals, not a
+#: difference array over the box (about the two ways' costs per node and per column)
+_DENSE_PER_COLUMN = 4
+
+
+def _candidates_dense(i0: np.ndarray, i1: np.ndarray, n: np.ndarray) -> np.ndarray:
+    """The union of the node boxes ``[i0, i1]`` (inclusive) by a difference array over the box."""
+    i1 = i1 + 1
+    shape = tuple(n + 1)
+    idx, sign = [], []
+    for cx, cy, cz in np.ndindex(2, 2, 2):
+        c = np.stack([(i0, i1)[cx][:, 0], (i0, i1)[cy][:, 1], (i0, i1)[cz][:, 2]])
+        idx.append(np.ravel_multi_index(c, shape))
+        sign.append(np.full(len(i0), (-1.0) ** (cx + cy + cz)))
+    d = np.bincount(np.concatenate(idx), weights=np.concatenate(sign),
+                    minlength=int(np.prod(shape))).reshape(shape).astype(np.int32)
+    for axis in range(3):
+        np.cumsum(d, axis=axis, out=d)
+    return np.flatnonzero(d[:-1, :-1, :-1] > 0)
+
+
+def _candidates_merged(i0: np.ndarray, i1: np.ndarray, n: np.ndarray) -> np.ndarray:
+    """The union of the node boxes ``[i0, i1]`` (inclusive) by merged z-intervals per column."""
     # one z-interval [z0, z1] per element and (x, y) column of its box
     dy = i1[:, 1] - i0[:, 1] + 1
     cols = (i1[:, 0] - i0[:, 0] + 1) * dy

@@ -88,6 +88,12 @@ def test_prefilter_is_the_union_of_the_element_boxes(leg, spacing, pad):
         want[a[0]:b[0] + 1, a[1]:b[1] + 1, a[2]:b[2] + 1] = True
     got = _lattice_candidates(c.p, c.t, start, spacing, n, pad)
     assert np.array_equal(got, np.flatnonzero(want))
+    # both ways give these nodes (the thin leg takes the merged intervals)
+    shape = np.asarray(n, dtype=np.int64)
+    ok = np.all(i0 <= i1, axis=1)
+    for way in (P._candidates_dense, P._candidates_merged):
+        assert np.array_equal(way(i0[ok].astype(np.int64), i1[ok].astype(np.int64), shape),
+                              np.flatnonzero(want))
 
 
 @pytest.mark.parametrize("rows", [1 << 20, 5])
