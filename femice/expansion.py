@@ -161,15 +161,20 @@ class Expansion:
                 "ice_tensile_strength_pa": list(ICE_TENSILE_STRENGTH)}
 
 
-def _top_particles(container, x: np.ndarray, spacing: float) -> tuple[np.ndarray, float]:
-    """Particles within ``TOP_LAYER`` spacings of a top facet, and the top's horizontal area."""
+def _top_facets(container) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Corners ``a, b, c`` (m, 3) of the top's facets [m] and their horizontal areas (m,) [m^2]."""
+    top = container.facets[container.facet_tag == TAG_CODES["top"]]
+    a, b, c = (container.p[top[:, k]] for k in range(3))
+    return a, b, c, 0.5 * np.abs(np.cross(b - a, c - a)[:, 2])
+
+
+def _top_particles(top, x: np.ndarray, spacing: float) -> np.ndarray:
+    """Particles within ``TOP_LAYER`` spacings of the top's facets ``top`` (:func:`_top_facets`)."""
     from scipy.spatial import cKDTree
 
-    top = container.facets[container.facet_tag == TAG_CODES["top"]]
-    if not len(top):
-        return np.zeros(len(x), dtype=bool), 0.0
-    a, b, c = (container.p[top[:, k]] for k in range(3))
-    area_xy = 0.5 * np.abs(np.cross(b - a, c - a)[:, 2]).sum()
+    a, b, c, _ = top
+    if not len(a):
+        return np.zeros(len(x), dtype=bool)
     # points on the facets no farther apart than a third of a spacing
     edge = max(np.linalg.norm(b - a, axis=1).max(), np.linalg.norm(c - a, axis=1).max())
     m = max(1, int(math.ceil(3 * edge / spacing)))
@@ -179,7 +184,7 @@ def _top_particles(container, x: np.ndarray, spacing: float) -> tuple[np.ndarray
     pts = (a[:, None] * (1 - u - v)[None, :, None] + b[:, None] * u[None, :, None]
            + c[:, None] * v[None, :, None]).reshape(-1, 3)
     d, _ = cKDTree(pts).query(x, distance_upper_bound=TOP_LAYER * spacing)
-    return np.isfinite(d), float(area_xy)
+    return np.isfinite(d)
 
 
 def expansion(scene, container, particles, graph: tuple[np.ndarray, np.ndarray]) -> Expansion:
@@ -205,8 +210,10 @@ def expansion(scene, container, particles, graph: tuple[np.ndarray, np.ndarray])
     x, tf = particles.x, particles.freeze_time
     frozen = np.isfinite(tf)
     open_top = scene.container.wall.top == "open"
-    is_top, area = _top_particles(container, x, particles.spacing) if open_top else \
-        (np.zeros(len(x), dtype=bool), 0.0)
+    top = _top_facets(container)
+    area = float(top[3].sum()) if open_top else 0.0
+    is_top = (_top_particles(top, x, particles.spacing) if open_top
+              else np.zeros(len(x), dtype=bool))
     key = np.where(frozen, tf, np.inf)
     order = np.argsort(-key, kind="stable")
     ks = key[order]
@@ -225,9 +232,7 @@ def expansion(scene, container, particles, graph: tuple[np.ndarray, np.ndarray])
         cells = np.unique(np.floor(xy / s).astype(np.int64), axis=0)
         centre, radius = xy.mean(axis=0), math.sqrt(len(cells) * s * s / math.pi)
         # the volume the top's triangles draw of the dome of height 1 (linear on each)
-        top = container.facets[container.facet_tag == TAG_CODES["top"]]
-        a, b, c = (container.p[top[:, k]] for k in range(3))
-        area_xy = 0.5 * np.abs(np.cross(b - a, c - a)[:, 2])
+        a, b, c, area_xy = top
         unit = float((area_xy * sum(_dome(v, centre, radius) for v in (a, b, c)) / 3).sum())
         vol = BETA * enclosed_m3
         if unit > 0:

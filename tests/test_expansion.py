@@ -103,6 +103,7 @@ def test_the_raised_top_holds_the_expansion_of_all_the_water(tray):
     assert ice_surface(result).volume == pytest.approx(raised.volume, rel=1e-9)
 
 
+@pytest.mark.slow   # a second run of the tray cell (5 s); .ci/run runs it
 def test_under_a_lid_everything_freezes_enclosed_and_nothing_is_drawn(tray):
     scene, _, _ = tray
     lid = femice.run(scene.replaced(container={"wall": {"top": "lid"}},

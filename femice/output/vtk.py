@@ -3,8 +3,7 @@
 Each file's data is built once, as :class:`~femice.output.vtkxml.PolyData`,
 :class:`~femice.output.vtkxml.ImageData` (written without VTK) or a ``meshio.Mesh``
 (:class:`~femice.output.vtu.VtuWriter`); the same objects give the pyvista datasets of a
-Result in memory.  :func:`vtk_bytes` serialises a VTK dataset with VTK's own writer
-(kept for callers that have one).  Used by :mod:`femice.output.write` and
+Result in memory.  Used by :mod:`femice.output.write` and
 :mod:`femice.output.folder`; :func:`femice.output._atomic.atomic_write` puts the bytes on
 disk.
 """
@@ -22,7 +21,7 @@ from ..bubbles import Bubbles
 from ..errors import OutputError
 from .vtkxml import ImageData, PolyData
 
-__all__ = ["vtk_bytes", "write_pvd", "read_pvd", "particles_polydata", "bubbles_polydata",
+__all__ = ["write_pvd", "read_pvd", "particles_polydata", "bubbles_polydata",
            "particles_data", "bubbles_data", "field_image", "container_mesh",
            "bubble_centres", "bubble_paths",
            "field_imagedata", "container_grid", "mesh_frame", "frame_bubbles"]
@@ -45,44 +44,6 @@ def _silence_vtk():
     if logger is not None:
         logger.SetStderrVerbosity(logger.VERBOSITY_OFF)
     return win
-
-
-def vtk_bytes(dataset, *, compressor: str = "lz4") -> bytes:
-    """A VTK dataset serialised as a VTK XML file (appended raw data, compressed blocks).
-
-    Parameters
-    ----------
-    dataset : vtkPolyData, vtkUnstructuredGrid or vtkImageData
-    compressor : str
-        ``lz4`` (fast; VTK, pyvista and ParaView read it) or ``zlib`` (meshio and
-        scikit-fem read it too: femice's ``.vtu`` files).
-
-    Raises
-    ------
-    OutputError
-        VTK could not serialise it.
-    """
-    import vtk
-
-    writers = {"vtkPolyData": vtk.vtkXMLPolyDataWriter,
-               "vtkUnstructuredGrid": vtk.vtkXMLUnstructuredGridWriter,
-               "vtkImageData": vtk.vtkXMLImageDataWriter}
-    kind = next((k for k in writers if dataset.IsA(k)), None)
-    if kind is None:
-        raise OutputError(f"cannot serialise a {type(dataset).__name__}")
-    _silence_vtk()
-    w = writers[kind]()
-    w.SetInputData(dataset)
-    w.WriteToOutputStringOn()
-    w.SetDataModeToAppended()
-    w.EncodeAppendedDataOff()
-    if compressor == "zlib":
-        w.SetCompressorTypeToZLib()
-    else:
-        w.SetCompressorTypeToLZ4()
-    if not w.Write():
-        raise OutputError(f"VTK could not serialise a {kind}")
-    return bytes(w.GetOutputString())
 
 
 def write_pvd(path, entries: list[tuple[float, str]]) -> bytes:
@@ -291,18 +252,11 @@ def container_mesh(c, point_data: dict | None = None):
 
 
 def container_grid(c):
-    """The container as one UnstructuredGrid: tetrahedra and tagged wall triangles."""
+    """:func:`container_mesh` as one ``pyvista.UnstructuredGrid``: tetrahedra and tagged
+    wall triangles."""
     import pyvista as pv
 
-    t = np.asarray(c.t, np.int64)
-    f = np.asarray(c.facets, np.int64)
-    cells = np.concatenate([np.hstack([np.full((len(t), 1), 4), t]).ravel(),
-                            np.hstack([np.full((len(f), 1), 3), f]).ravel()])
-    types = np.concatenate([np.full(len(t), 10, np.uint8), np.full(len(f), 5, np.uint8)])
-    g = pv.UnstructuredGrid(cells, types, np.asarray(c.p, np.float64))
-    g.cell_data["tag"] = np.concatenate([np.full(len(t), _TAG_TET, np.int8),
-                                         np.asarray(c.facet_tag, np.int8)])
-    return g
+    return pv.from_meshio(container_mesh(c))
 
 
 def mesh_frame(result, snapshot, *, writer=None) -> bytes:

@@ -5,8 +5,22 @@ import numpy as np
 import pytest
 import pyvista as pv
 
-from femice.output.vtk import vtk_bytes
 from femice.output.vtkxml import BLOCK, AppendedArrays, ImageData, PolyData
+
+
+def vtk_bytes(polydata) -> bytes:
+    """The file VTK's own XML writer makes of ``polydata`` (appended raw, LZ4): what femice
+    wrote before femice.output.vtkxml."""
+    import vtk
+
+    w = vtk.vtkXMLPolyDataWriter()
+    w.SetInputData(polydata)
+    w.WriteToOutputStringOn()
+    w.SetDataModeToAppended()
+    w.EncodeAppendedDataOff()
+    w.SetCompressorTypeToLZ4()
+    assert w.Write()
+    return bytes(w.GetOutputString())
 
 
 def _read(data: bytes, suffix: str, tmp_path):
